@@ -1,1 +1,26 @@
-fn main() {}
+//! The `gridslam` command line: a thin layer that parses arguments and calls the library.
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "gridslam",
+    version,
+    about = "2D occupancy-grid LiDAR SLAM (and a 3D KITTI mode)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {}
+
+fn main() {
+    let cli = Cli::parse();
+    let result: gridslam::Result<()> = match cli.command {};
+    if let Err(e) = result {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,1 @@
+//! Odometry: wheel encoders + IMU yaw rate, or logged odometry, at every scan time.
