@@ -1,1 +1,4 @@
-//! outputs stage.
+//! Outputs: atomic files and folders, trajectories (TUM), map images, plots, reports.
+
+pub mod atomic;
+pub mod tum;
