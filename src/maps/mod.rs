@@ -1,3 +1,6 @@
 //! Maps: the log-odds occupancy grid with Bresenham ray tracing, and the texture map.
 
+pub mod bresenham;
 pub mod occupancy;
+
+pub use occupancy::{MappingConfig, OccupancyGrid, build_map};

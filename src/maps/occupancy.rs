@@ -52,3 +52,240 @@ impl OccupancyGrid {
             .then_some((c as usize, r as usize))
     }
 }
+
+/// Log-odds occupancy mapping parameters.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MappingConfig {
+    /// Cell size (m).
+    pub resolution_m: f64,
+    /// Log-odds added to the cell a beam ends in (occupied evidence); ln(0.7/0.3) ≈ 0.85.
+    pub log_odds_hit: f32,
+    /// Log-odds added to each cell a beam passes through (free evidence); ln(0.4/0.6) ≈ −0.4.
+    pub log_odds_miss: f32,
+    /// Lower clamp of a cell's log-odds, so old free evidence can be overturned.
+    pub log_odds_min: f32,
+    /// Upper clamp of a cell's log-odds.
+    pub log_odds_max: f32,
+    /// |log-odds| at or below this renders as unknown.
+    pub unknown_band: f32,
+    /// A scan is integrated only after the robot moved this far (m) since the last integrated
+    /// scan (a motion filter, as in Cartographer), so a standing robot does not pile up
+    /// evidence from one view ...
+    pub min_translation_m: f64,
+    /// ... or turned this much (rad).
+    pub min_rotation_rad: f64,
+    /// Empty border (m) added whenever the grid grows.
+    pub growth_margin_m: f64,
+}
+
+impl Default for MappingConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.05,
+            log_odds_hit: 0.85,
+            log_odds_miss: -0.4,
+            log_odds_min: -4.0,
+            log_odds_max: 4.0,
+            unknown_band: 0.05,
+            min_translation_m: 0.1,
+            min_rotation_rad: 0.05,
+            growth_margin_m: 5.0,
+        }
+    }
+}
+
+impl OccupancyGrid {
+    /// An empty grid (no cells yet); it grows as scans are integrated.
+    pub fn new(config: &MappingConfig) -> Self {
+        Self {
+            resolution_m: config.resolution_m,
+            origin_m: [0.0, 0.0],
+            width: 0,
+            height: 0,
+            log_odds: Vec::new(),
+            unknown_band: config.unknown_band,
+        }
+    }
+
+    /// World coordinates (m) → (possibly out-of-grid) integer cell.
+    fn cell_index(&self, x: f64, y: f64) -> (i64, i64) {
+        (
+            ((x - self.origin_m[0]) / self.resolution_m).floor() as i64,
+            ((y - self.origin_m[1]) / self.resolution_m).floor() as i64,
+        )
+    }
+
+    /// Grows the grid (keeping every cell's value) so the box [min, max] (m) fits with
+    /// `margin_m` to spare. Growth snaps to whole cells so existing cells keep their position.
+    pub fn ensure_contains(&mut self, min: [f64; 2], max: [f64; 2], margin_m: f64) {
+        let res = self.resolution_m;
+        if self.width > 0 {
+            let (c0, r0) = self.cell_index(min[0], min[1]);
+            let (c1, r1) = self.cell_index(max[0], max[1]);
+            if c0 >= 0 && r0 >= 0 && (c1 as usize) < self.width && (r1 as usize) < self.height {
+                return;
+            }
+        }
+        let margin_cells = (margin_m / res).ceil() as i64;
+        let (new_origin, new_w, new_h, shift_c, shift_r) = if self.width == 0 {
+            let ox = (min[0] / res).floor() as i64 - margin_cells;
+            let oy = (min[1] / res).floor() as i64 - margin_cells;
+            let w = (max[0] / res).floor() as i64 + margin_cells - ox + 1;
+            let h = (max[1] / res).floor() as i64 + margin_cells - oy + 1;
+            (
+                [ox as f64 * res, oy as f64 * res],
+                w as usize,
+                h as usize,
+                0,
+                0,
+            )
+        } else {
+            let (c0, r0) = self.cell_index(min[0], min[1]);
+            let (c1, r1) = self.cell_index(max[0], max[1]);
+            let grow_left = if c0 < 0 { -c0 + margin_cells } else { 0 };
+            let grow_down = if r0 < 0 { -r0 + margin_cells } else { 0 };
+            let grow_right = (c1 - self.width as i64 + 1).max(0);
+            let grow_up = (r1 - self.height as i64 + 1).max(0);
+            let grow_right = if grow_right > 0 {
+                grow_right + margin_cells
+            } else {
+                0
+            };
+            let grow_up = if grow_up > 0 {
+                grow_up + margin_cells
+            } else {
+                0
+            };
+            (
+                [
+                    self.origin_m[0] - grow_left as f64 * res,
+                    self.origin_m[1] - grow_down as f64 * res,
+                ],
+                self.width + (grow_left + grow_right) as usize,
+                self.height + (grow_down + grow_up) as usize,
+                grow_left as usize,
+                grow_down as usize,
+            )
+        };
+        let mut log_odds = vec![0.0f32; new_w * new_h];
+        for row in 0..self.height {
+            let src = &self.log_odds[row * self.width..(row + 1) * self.width];
+            let start = (row + shift_r) * new_w + shift_c;
+            log_odds[start..start + self.width].copy_from_slice(src);
+        }
+        self.origin_m = new_origin;
+        self.width = new_w;
+        self.height = new_h;
+        self.log_odds = log_odds;
+    }
+
+    /// Integrates one scan: a Bresenham ray from `sensor_world` to each endpoint, free evidence
+    /// on the cells it crosses, occupied evidence on the endpoint cell.
+    pub fn integrate_scan(
+        &mut self,
+        sensor_world: [f64; 2],
+        endpoints_world: &[[f64; 2]],
+        config: &MappingConfig,
+    ) {
+        if endpoints_world.is_empty() {
+            return;
+        }
+        let mut min = sensor_world;
+        let mut max = sensor_world;
+        for p in endpoints_world {
+            min = [min[0].min(p[0]), min[1].min(p[1])];
+            max = [max[0].max(p[0]), max[1].max(p[1])];
+        }
+        self.ensure_contains(min, max, config.growth_margin_m);
+        let (sc, sr) = self.cell_index(sensor_world[0], sensor_world[1]);
+        let width = self.width;
+        for p in endpoints_world {
+            let (ec, er) = self.cell_index(p[0], p[1]);
+            let cells = &mut self.log_odds;
+            super::bresenham::for_each_cell(sc, sr, ec, er, |c, r| {
+                let l = &mut cells[r as usize * width + c as usize];
+                let delta = if c == ec && r == er {
+                    config.log_odds_hit
+                } else {
+                    config.log_odds_miss
+                };
+                *l = (*l + delta).clamp(config.log_odds_min, config.log_odds_max);
+            });
+        }
+    }
+}
+
+/// Builds a map from scans and the poses they were taken at, with the motion filter.
+///
+/// `scans_robot[i]` are the valid endpoints of scan i in the robot frame, `t_world_robot[i]`
+/// its pose, and `sensor_robot` the LiDAR origin in the robot frame (m).
+pub fn build_map(
+    scans_robot: &[Vec<crate::geometry::Point<2>>],
+    t_world_robot: &[crate::geometry::Rigid2],
+    sensor_robot: crate::geometry::Point<2>,
+    config: &MappingConfig,
+) -> OccupancyGrid {
+    let mut grid = OccupancyGrid::new(config);
+    let mut last: Option<crate::geometry::Rigid2> = None;
+    let mut endpoints = Vec::new();
+    for (scan, pose) in scans_robot.iter().zip(t_world_robot) {
+        if let Some(prev) = last {
+            let moved = prev.between(pose);
+            if moved.translation.norm() < config.min_translation_m
+                && moved.rotation_angle() < config.min_rotation_rad
+            {
+                continue;
+            }
+        }
+        endpoints.clear();
+        endpoints.extend(scan.iter().map(|p| {
+            let w = pose.transform_point(p);
+            [w.x, w.y]
+        }));
+        let s = pose.transform_point(&sensor_robot);
+        grid.integrate_scan([s.x, s.y], &endpoints, config);
+        last = Some(*pose);
+    }
+    grid
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Point, Rigid2};
+
+    #[test]
+    fn wall_scan_marks_free_and_occupied() {
+        let config = MappingConfig::default();
+        // A robot at the origin facing +x sees a wall at x = 2 m from y = −1 to 1 m.
+        let scan: Vec<Point<2>> = (0..=40)
+            .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
+            .collect();
+        let grid = build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config);
+        let (c, r) = grid.cell_of(2.01, 0.01).unwrap();
+        assert_eq!(grid.state(c, r), CellState::Occupied);
+        let (c, r) = grid.cell_of(1.0, 0.01).unwrap();
+        assert_eq!(grid.state(c, r), CellState::Free);
+        let (c, r) = grid.cell_of(3.0, 0.01).unwrap();
+        assert_eq!(grid.state(c, r), CellState::Unknown);
+        let (c, r) = grid.cell_of(-1.0, 0.0).unwrap();
+        assert_eq!(grid.state(c, r), CellState::Unknown);
+    }
+
+    #[test]
+    fn growing_keeps_cells_in_place() {
+        let config = MappingConfig {
+            growth_margin_m: 0.5,
+            ..MappingConfig::default()
+        };
+        let mut grid = OccupancyGrid::new(&config);
+        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config);
+        let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
+        let before = grid.log_odds[r * grid.width + c];
+        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config);
+        let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
+        assert_eq!(grid.log_odds[r * grid.width + c], before);
+        assert!(grid.cell_of(-20.0, 15.0).is_some());
+    }
+}
