@@ -14,11 +14,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
+    Icp(gridslam::pipeline::icp_warmup::IcpArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {};
+    let result: gridslam::Result<()> = match &cli.command {
+        Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
+    };
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(1);

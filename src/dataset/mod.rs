@@ -1,5 +1,6 @@
-//! Dataset readers: the ECE 276A course layout, CARMEN logs, KITTI sequences.
+//! Dataset readers: the ECE 276A course layout, CARMEN logs, KITTI sequences, point clouds.
 
+pub mod clouds;
 pub mod ece276a;
 
 use std::path::PathBuf;

@@ -1,1 +1,3 @@
-//! pipeline stage.
+//! Pipelines: each wires the stages for one CLI command and does nothing else.
+
+pub mod icp_warmup;
