@@ -54,7 +54,15 @@ impl OccupancyGrid {
 }
 
 /// Log-odds occupancy mapping parameters.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    documented::DocumentedFields,
+)]
 #[serde(default, deny_unknown_fields)]
 pub struct MappingConfig {
     /// Cell size (m).

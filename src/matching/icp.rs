@@ -83,7 +83,7 @@ impl RobustKernel {
 }
 
 /// ICP parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct IcpParams {
     /// Most Kabsch iterations per alignment.

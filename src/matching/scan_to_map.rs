@@ -9,7 +9,7 @@ use crate::matching::voxel::{VoxelMap, voxel_downsample};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`ScanToMap`]; defaults suit a 2D indoor laser (see the config for 3D ones).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScanToMapParams {
     /// Voxel size (m) of the local map.
