@@ -38,6 +38,7 @@ pub struct ScanToMapParams {
     pub max_correction_m: f64,
     /// ... or turned more than this (rad) away from it.
     pub max_correction_rad: f64,
+    /// ICP settings (its gate is replaced by the adaptive threshold each scan).
     pub icp: IcpParams,
 }
 
