@@ -14,11 +14,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Score a run: relations metric, ATE/RPE, map IoU.
+    Eval(gridslam::eval::EvalArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {};
+    let result: gridslam::Result<()> = match cli.command {
+        Command::Eval(args) => gridslam::eval::run_eval(&args),
+    };
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(1);

@@ -1,1 +1,215 @@
-//! eval stage.
+//! Built-in evaluation: the Kümmerle et al. relations metric ([`relations`]), ATE / RPE
+//! against a ground-truth trajectory ([`ate`]), and occupancy-map IoU ([`map`]), plus the
+//! `gridslam eval` subcommands.
+
+pub mod ate;
+pub mod map;
+pub mod relations;
+
+use crate::error::{Error, Result};
+use crate::outputs::tum::read_tum;
+use std::path::PathBuf;
+
+/// Timestamps sorted for nearest-stamp look-ups.
+pub(crate) struct TimeIndex {
+    /// (time s, original index), sorted by time (stable for equal times).
+    sorted: Vec<(f64, usize)>,
+}
+
+impl TimeIndex {
+    pub(crate) fn new(times_s: impl Iterator<Item = f64>) -> Self {
+        let mut sorted: Vec<(f64, usize)> = times_s.enumerate().map(|(i, t)| (t, i)).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        Self { sorted }
+    }
+
+    /// The index of the stamp nearest `t_s` if within `tolerance_s` (ties: the earlier stamp,
+    /// then the lower index).
+    pub(crate) fn nearest(&self, t_s: f64, tolerance_s: f64) -> Option<usize> {
+        let after = self.sorted.partition_point(|&(t, _)| t < t_s);
+        let mut best: Option<(f64, usize)> = None;
+        // Candidates: the last stamp before t_s (first of its equal run) and the first at or
+        // after it.
+        let before = after.checked_sub(1).map(|i| {
+            let t = self.sorted[i].0;
+            self.sorted.partition_point(|&(u, _)| u < t)
+        });
+        for i in before
+            .into_iter()
+            .chain((after < self.sorted.len()).then_some(after))
+        {
+            let (t, index) = self.sorted[i];
+            let diff = (t - t_s).abs();
+            if diff <= tolerance_s && best.is_none_or(|(d, _)| diff < d) {
+                best = Some((diff, index));
+            }
+        }
+        best.map(|(_, index)| index)
+    }
+}
+
+/// `gridslam eval`: score a run.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    #[command(subcommand)]
+    pub command: EvalCommand,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Kümmerle et al. 2009 relations metric of a TUM trajectory (e.g. the Freiburg
+    /// `aces.relations`); relation stamps must match trajectory stamps within 1e-4 s.
+    Relations(RelationsArgs),
+    /// ATE RMSE (after rigid alignment) and RPE (consecutive pairs) against a ground truth.
+    Ate(AteArgs),
+    /// IoU of occupied and of free cells between a ground-truth and an estimated map PNG
+    /// (same cell size assumed; aligned by the integer cell offset of best occupied overlap).
+    Map(MapArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RelationsArgs {
+    /// Estimated trajectory (TUM: `t x y z qx qy qz qw`).
+    pub trajectory: PathBuf,
+    /// Relations file (`t1 t2 x y z roll pitch yaw` per line).
+    pub relations: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct AteArgs {
+    /// Ground-truth trajectory (TUM).
+    pub ground_truth: PathBuf,
+    /// Estimated trajectory (TUM).
+    pub estimate: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Largest time difference (s) for pairing poses (evo's default t_max_diff).
+    #[arg(long, default_value_t = 0.01)]
+    pub max_time_diff: f64,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MapArgs {
+    /// Ground-truth occupancy PNG (black occupied, white free, grey unknown).
+    pub ground_truth: PathBuf,
+    /// Estimated map PNG (e.g. a run's map.png).
+    pub map: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_eval(args: &EvalArgs) -> Result<()> {
+    match &args.command {
+        EvalCommand::Relations(a) => run_relations(a),
+        EvalCommand::Ate(a) => run_ate(a),
+        EvalCommand::Map(a) => run_map(a),
+    }
+}
+
+fn print_report<T: serde::Serialize>(json: bool, report: &T, table: String) -> Result<()> {
+    if json {
+        let text = serde_json::to_string(report).map_err(Error::msg)?;
+        println!("{text}");
+    } else {
+        print!("{table}");
+    }
+    Ok(())
+}
+
+fn run_relations(args: &RelationsArgs) -> Result<()> {
+    let trajectory = read_tum(&args.trajectory)?;
+    let relations = relations::read_relations(&args.relations)?;
+    let report = relations::evaluate(&trajectory, &relations);
+    if report.unmatched > 0 {
+        let first = &relations[report.unmatched_indices[0]];
+        eprintln!(
+            "warning: {} of {} relations in {} have a timestamp not in {} (first: t1 = {:.6}, t2 = {:.6})",
+            report.unmatched,
+            relations.len(),
+            args.relations.display(),
+            args.trajectory.display(),
+            first.t1_s,
+            first.t2_s
+        );
+    }
+    if report.matched == 0 {
+        return Err(Error::file(
+            &args.relations,
+            format!(
+                "none of the {} relations matches a timestamp of {}",
+                relations.len(),
+                args.trajectory.display()
+            ),
+        ));
+    }
+    print_report(args.json, &report, relations::format_table(&report))
+}
+
+fn run_ate(args: &AteArgs) -> Result<()> {
+    if !(args.max_time_diff.is_finite() && args.max_time_diff >= 0.0) {
+        return Err(Error::msg(format!(
+            "--max-time-diff must be a non-negative number of seconds, got {}",
+            args.max_time_diff
+        )));
+    }
+    let gt = read_tum(&args.ground_truth)?;
+    let est = read_tum(&args.estimate)?;
+    let params = ate::AteParams {
+        max_time_diff_s: args.max_time_diff,
+    };
+    let report = ate::evaluate_with(&gt, &est, &params);
+    if report.matched == 0 {
+        return Err(Error::file(
+            &args.estimate,
+            format!(
+                "no pose within {} s of a stamp of {}",
+                args.max_time_diff,
+                args.ground_truth.display()
+            ),
+        ));
+    }
+    if report.matched < est.len() {
+        eprintln!(
+            "warning: {} of {} poses of {} have no ground-truth stamp within {} s",
+            est.len() - report.matched,
+            est.len(),
+            args.estimate.display(),
+            args.max_time_diff
+        );
+    }
+    print_report(args.json, &report, ate::format_table(&report))
+}
+
+fn run_map(args: &MapArgs) -> Result<()> {
+    let gt = map::CellMap::read_png(&args.ground_truth)?;
+    let est = map::CellMap::read_png(&args.map)?;
+    let report = map::evaluate(&gt, &est);
+    if args.json {
+        eprintln!(
+            "alignment offset: dx = {} cells, dy = {} cells",
+            report.offset_cells[0], report.offset_cells[1]
+        );
+    }
+    print_report(args.json, &report, map::format_table(&report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_stamp_within_tolerance() {
+        let index = TimeIndex::new([3.0, 1.0, 2.0, 2.0].into_iter());
+        assert_eq!(index.nearest(2.00005, 1e-4), Some(2));
+        assert_eq!(index.nearest(1.4, 1e-4), None);
+        assert_eq!(index.nearest(1.4, 0.5), Some(1));
+        assert_eq!(index.nearest(2.6, 0.5), Some(0));
+        assert_eq!(index.nearest(-5.0, 0.5), None);
+        assert_eq!(index.nearest(3.2, 0.5), Some(0));
+    }
+}
