@@ -12,7 +12,7 @@ use std::path::Path;
 /// One trajectory to plot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Track {
-    /// Legend text.
+    /// Legend text; tracks with an empty label are left out of the legend.
     pub label: String,
     /// Line colour (RGB).
     pub colour: [u8; 3],
@@ -20,9 +20,10 @@ pub struct Track {
     pub points_xy_m: Vec<[f64; 2]>,
 }
 
-/// Canvas size (pixels).
-const WIDTH: u32 = 800;
-const HEIGHT: u32 = 800;
+/// Largest side of the plot area (pixels); the other side follows the data's aspect ratio
+/// but is at least [`PLOT_MIN_SIDE`].
+const PLOT_MAX_SIDE: f64 = 700.0;
+const PLOT_MIN_SIDE: f64 = 300.0;
 /// Margins around the plot area (pixels): room for tick labels and axis titles.
 const MARGIN_LEFT: f64 = 80.0;
 const MARGIN_RIGHT: f64 = 20.0;
@@ -42,6 +43,9 @@ struct Frame {
     y_range: [f64; 2],
     /// Pixels per metre.
     scale: f64,
+    /// Canvas size (pixels).
+    width: u32,
+    height: u32,
     /// Plot-area rectangle in pixels: left, top, right, bottom.
     left: f64,
     top: f64,
@@ -70,10 +74,20 @@ impl Frame {
         // At least 1 m shown, plus a 5% border so lines do not touch the frame.
         let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1.0);
         let pad = 0.05 * span;
-        let (left, top) = (MARGIN_LEFT, MARGIN_TOP);
-        let (right, bottom) = (WIDTH as f64 - MARGIN_RIGHT, HEIGHT as f64 - MARGIN_BOTTOM);
         let width_m = (hi[0] - lo[0]).max(1e-9) + 2.0 * pad;
         let height_m = (hi[1] - lo[1]).max(1e-9) + 2.0 * pad;
+        // The plot area takes the data's shape (within limits), so wide runs get wide plots.
+        let aspect = height_m / width_m;
+        let (plot_w, plot_h) = if aspect <= 1.0 {
+            (PLOT_MAX_SIDE, (PLOT_MAX_SIDE * aspect).max(PLOT_MIN_SIDE))
+        } else {
+            ((PLOT_MAX_SIDE / aspect).max(PLOT_MIN_SIDE), PLOT_MAX_SIDE)
+        };
+        let (plot_w, plot_h) = (plot_w.round(), plot_h.round());
+        let width = (MARGIN_LEFT + plot_w + MARGIN_RIGHT) as u32;
+        let height = (MARGIN_TOP + plot_h + MARGIN_BOTTOM) as u32;
+        let (left, top) = (MARGIN_LEFT, MARGIN_TOP);
+        let (right, bottom) = (left + plot_w, top + plot_h);
         let scale = ((right - left) / width_m).min((bottom - top) / height_m);
         // Centre the data; the shown range is what the plot area covers at that scale.
         let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
@@ -83,6 +97,8 @@ impl Frame {
             x_range: [centre[0] - half_w, centre[0] + half_w],
             y_range: [centre[1] - half_h, centre[1] + half_h],
             scale,
+            width,
+            height,
             left,
             top,
             right,
@@ -135,7 +151,8 @@ fn tick_label(value: f64, step: f64) -> String {
 
 /// Writes a PNG of the tracks over metric axes: equal aspect, ticks at round metre values with
 /// numeric labels, axis titles "x [m]" / "y [m]", the title on top and a legend box with each
-/// track's label and colour. Atomic; deterministic bytes.
+/// track's label and colour. The plot area (at most 700 px a side) follows the data's aspect
+/// ratio. Atomic; deterministic bytes.
 pub fn write_trajectories_png(path: &Path, tracks: &[Track], title: &str) -> Result<()> {
     let image = render_trajectories(tracks, title);
     write_file(path, &encode_png(path, &image)?)
@@ -143,15 +160,15 @@ pub fn write_trajectories_png(path: &Path, tracks: &[Track], title: &str) -> Res
 
 /// Renders the plot (see [`write_trajectories_png`]).
 pub fn render_trajectories(tracks: &[Track], title: &str) -> RgbImage {
-    let mut image = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb(WHITE));
     let frame = Frame::fit(tracks);
+    let mut image = RgbImage::from_pixel(frame.width, frame.height, Rgb(WHITE));
     draw_axes(&mut image, &frame);
     for track in tracks {
         draw_track(&mut image, &frame, track);
     }
     draw_frame_box(&mut image, &frame);
     draw_legend(&mut image, &frame, tracks);
-    let title_x = (WIDTH as i64 - text_width(title, 2)) / 2;
+    let title_x = (frame.width as i64 - text_width(title, 2)) / 2;
     draw_text(&mut image, [title_x.max(0), 12], title, 2, BLACK);
     image
 }
@@ -239,6 +256,7 @@ fn draw_track(image: &mut RgbImage, frame: &Frame, track: &Track) {
 }
 
 fn draw_legend(image: &mut RgbImage, frame: &Frame, tracks: &[Track]) {
+    let tracks: Vec<&Track> = tracks.iter().filter(|t| !t.label.is_empty()).collect();
     if tracks.is_empty() {
         return;
     }
@@ -251,9 +269,8 @@ fn draw_legend(image: &mut RgbImage, frame: &Frame, tracks: &[Track]) {
         .unwrap_or(0);
     let box_w = 8 + swatch + 8 + label_width + 8;
     let box_h = 6 + line_height * tracks.len() as i64;
-    let right = frame.right as i64 - 8;
-    let left = right - box_w;
-    let top = frame.top as i64 + 8;
+    let [left, top] = legend_corner(image, frame, box_w, box_h);
+    let right = left + box_w;
     for y in top..=top + box_h {
         for x in left..=right {
             let border = y == top || y == top + box_h || x == left || x == right;
@@ -269,6 +286,39 @@ fn draw_legend(image: &mut RgbImage, frame: &Frame, tracks: &[Track]) {
         }
         draw_text(image, [left + 16 + swatch, y], &track.label, 1, BLACK);
     }
+}
+
+/// The top-left corner for a `box_w`×`box_h` legend: the plot-area corner (top right, top
+/// left, bottom right, bottom left, in that order of preference) covering the fewest track
+/// pixels already drawn.
+fn legend_corner(image: &RgbImage, frame: &Frame, box_w: i64, box_h: i64) -> [i64; 2] {
+    let inset = 8;
+    let (l, t) = (frame.left as i64 + inset, frame.top as i64 + inset);
+    let (r, b) = (
+        frame.right as i64 - inset - box_w,
+        frame.bottom as i64 - inset - box_h,
+    );
+    let covered = |[x0, y0]: [i64; 2]| {
+        let mut n = 0usize;
+        for y in y0.max(0)..=(y0 + box_h).min(image.height() as i64 - 1) {
+            for x in x0.max(0)..=(x0 + box_w).min(image.width() as i64 - 1) {
+                let p = image.get_pixel(x as u32, y as u32).0;
+                n += (p != WHITE && p != GRID_GREY) as usize;
+            }
+        }
+        n
+    };
+    let corners = [[r, t], [l, t], [r, b], [l, b]];
+    let mut best = corners[0];
+    let mut best_covered = covered(best);
+    for c in &corners[1..] {
+        let n = covered(*c);
+        if n < best_covered {
+            best = *c;
+            best_covered = n;
+        }
+    }
+    best
 }
 
 /// Width in pixels of `text` at `scale`.
