@@ -127,6 +127,41 @@ fn wrong_cells_lower_iou_as_computed() {
     assert!((report.iou_occupied - (n - 1) as f64 / (n + 10) as f64).abs() < 1e-12);
 }
 
+#[test]
+fn one_cell_misalignment_is_tolerated_by_tol1_only() {
+    // Thin walls placed one cell off: the plain occupied IoU collapses, the tolerant one
+    // stays 1 (every occupied cell has an occupied neighbour in the other map).
+    let gt = floor_plan(120, 90);
+    let exact = map::iou_at(&gt, &gt, [0, 0]);
+    assert_eq!((exact.iou_occupied, exact.iou_occupied_tol1), (1.0, 1.0));
+    let off = map::iou_at(&gt, &gt, [1, 1]);
+    assert!(off.iou_occupied < 0.1, "{}", off.iou_occupied);
+    assert_eq!(off.iou_occupied_tol1, 1.0);
+    // Two cells off, the tolerance no longer covers parallel walls: the value must match a
+    // direct count of the definition (matched cells of both maps, Dice → IoU).
+    let far = map::iou_at(&gt, &gt, [2, 0]);
+    let occ = |m: &CellMap, c: i64, r: i64| m.get(c, r) == CellState::Occupied;
+    let near =
+        |m: &CellMap, c: i64, r: i64| (-1..=1).any(|j| (-1..=1).any(|i| occ(m, c + i, r + j)));
+    let (mut matched, mut total) = (0usize, 0usize);
+    for r in -5..100i64 {
+        for c in -5..130i64 {
+            // gt cell (c, r); the estimate (a copy of gt) at offset (2, 0) holds gt (c − 2, r).
+            if occ(&gt, c, r) {
+                total += 1;
+                matched += near(&gt, c - 2, r) as usize;
+            }
+            if occ(&gt, c - 2, r) {
+                total += 1;
+                matched += near(&gt, c, r) as usize;
+            }
+        }
+    }
+    let dice = matched as f64 / total as f64;
+    assert!((far.iou_occupied_tol1 - dice / (2.0 - dice)).abs() < 1e-12);
+    assert!(far.iou_occupied_tol1 < 0.9);
+}
+
 fn to_grid(map: &CellMap, origin_m: [f64; 2]) -> OccupancyGrid {
     OccupancyGrid {
         resolution_m: 0.05,
@@ -188,8 +223,9 @@ fn cli_map_from_pngs_with_trajectory_drawn_on() {
     ]);
     assert!(ok, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-    assert_eq!(v.as_object().unwrap().len(), 2);
+    assert_eq!(v.as_object().unwrap().len(), 3);
     assert_eq!(v["iou_occupied"], 1.0);
+    assert_eq!(v["iou_occupied_tol1"], 1.0);
     let free = gt.cells.iter().filter(|&&c| c == CellState::Free).count() as f64;
     let painted = 16.0; // columns 25..=40 of row 60 (all free there)
     assert!(

@@ -15,6 +15,11 @@
 //! - IoU (plain, no distance tolerance): over the union of both aligned grids (a cell
 //!   outside a grid is unknown there), IoU_occ = |occ_gt ∩ occ_est| / |occ_gt ∪ occ_est|,
 //!   likewise for free cells. NaN (JSON `null`) when the union is empty.
+//! - Also reported, `iou_occupied_tol1`: the same with a 1-cell tolerance. A ground-truth
+//!   occupied cell counts as matched when an estimated occupied cell lies within 1 cell
+//!   (8-neighbourhood), and vice versa; with D = (matched_gt + matched_est) / (|gt| + |est|)
+//!   (a tolerant Dice score) the tolerant IoU is D / (2 − D), which equals the plain IoU when
+//!   the tolerance is 0 (then matched_gt = matched_est = |gt ∩ est|).
 
 use crate::error::Result;
 use crate::maps::occupancy::{CellState, OccupancyGrid};
@@ -68,11 +73,13 @@ impl CellMap {
     }
 }
 
-/// JSON keys: `iou_occupied`, `iou_free`.
+/// JSON keys: `iou_occupied`, `iou_free`, `iou_occupied_tol1` (see the module docs).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MapReport {
     pub iou_occupied: f64,
     pub iou_free: f64,
+    /// Occupied IoU with a 1-cell tolerance.
+    pub iou_occupied_tol1: f64,
     /// The alignment: estimate cell (c, r) lies on ground-truth cell (c + dx, r + dy).
     #[serde(skip)]
     pub offset_cells: [i64; 2],
@@ -99,10 +106,20 @@ pub fn iou_at(gt: &CellMap, est: &CellMap, offset: [i64; 2]) -> MapReport {
     let (y0, y1) = (dy.min(0), (gt.height as i64).max(dy + est.height as i64));
     let (mut occ_both, mut occ_any, mut free_both, mut free_any) = (0usize, 0usize, 0, 0);
     let (mut occupied_gt, mut occupied_est) = (0, 0);
+    let (mut matched_gt, mut matched_est) = (0usize, 0usize);
+    let near = |map: &CellMap, x: i64, y: i64| {
+        (-1..=1).any(|j| (-1..=1).any(|i| map.get(x + i, y + j) == CellState::Occupied))
+    };
     for y in y0..y1 {
         for x in x0..x1 {
             let g = gt.get(x, y);
             let e = est.get(x - dx, y - dy);
+            if g == CellState::Occupied && near(est, x - dx, y - dy) {
+                matched_gt += 1;
+            }
+            if e == CellState::Occupied && near(gt, x, y) {
+                matched_est += 1;
+            }
             let (go, eo) = (g == CellState::Occupied, e == CellState::Occupied);
             let (gf, ef) = (g == CellState::Free, e == CellState::Free);
             occ_both += (go && eo) as usize;
@@ -120,9 +137,11 @@ pub fn iou_at(gt: &CellMap, est: &CellMap, offset: [i64; 2]) -> MapReport {
             a as f64 / b as f64
         }
     };
+    let dice_tol1 = ratio(matched_gt + matched_est, occupied_gt + occupied_est);
     MapReport {
         iou_occupied: ratio(occ_both, occ_any),
         iou_free: ratio(free_both, free_any),
+        iou_occupied_tol1: dice_tol1 / (2.0 - dice_tol1),
         offset_cells: offset,
         occupied_both: occ_both,
         occupied_gt,
@@ -287,7 +306,7 @@ pub fn format_table(report: &MapReport) -> String {
     format!(
         "alignment offset: dx = {} cells, dy = {} cells (estimate onto ground truth)\n\
          occupied cells:   {} ground truth, {} estimate, {} both\n\
-         IoU occupied:     {:.4}\n\
+         IoU occupied:     {:.4} (within 1 cell: {:.4})\n\
          IoU free:         {:.4}\n",
         report.offset_cells[0],
         report.offset_cells[1],
@@ -295,6 +314,7 @@ pub fn format_table(report: &MapReport) -> String {
         report.occupied_est,
         report.occupied_both,
         report.iou_occupied,
+        report.iou_occupied_tol1,
         report.iou_free
     )
 }

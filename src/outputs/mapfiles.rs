@@ -201,7 +201,7 @@ pub fn map_saver_value(grid: &OccupancyGrid, col: usize, row: usize) -> u8 {
 /// Writes the ROS map_server pair: a binary P5 PGM (first image row = highest y) and its YAML
 /// (`image`, `resolution`, `origin` = lower-left corner, `negate: 0`, `occupied_thresh: 0.65`,
 /// `free_thresh: 0.196`, `mode: trinary`). The YAML names the PGM by file name when both are
-/// in the same folder, else by the path given. Both files are written atomically.
+/// in the same folder, else by its absolute path. Both files are written atomically.
 pub fn write_map_server(pgm_path: &Path, yaml_path: &Path, grid: &OccupancyGrid) -> Result<()> {
     check_grid(pgm_path, grid)?;
     let mut pgm = format!(
@@ -216,10 +216,15 @@ pub fn write_map_server(pgm_path: &Path, yaml_path: &Path, grid: &OccupancyGrid)
     }
     write_file(pgm_path, &pgm)?;
 
+    // map_server resolves `image` relative to the YAML's folder: the bare file name when
+    // both share a folder, else the PGM's absolute path.
     let same_folder = pgm_path.parent() == yaml_path.parent();
     let image_name = match pgm_path.file_name() {
         Some(name) if same_folder => name.to_string_lossy().into_owned(),
-        _ => pgm_path.display().to_string(),
+        _ => std::fs::canonicalize(pgm_path)
+            .unwrap_or_else(|_| pgm_path.to_path_buf())
+            .display()
+            .to_string(),
     };
     let mut yaml = String::new();
     writeln!(yaml, "image: {image_name}").ok();
