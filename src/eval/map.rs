@@ -99,6 +99,14 @@ pub fn evaluate(gt: &CellMap, est: &CellMap) -> MapReport {
     iou_at(gt, est, offset)
 }
 
+/// Reads two occupancy PNGs and [`evaluate`]s them.
+pub fn evaluate_files(gt_png: &Path, est_png: &Path) -> Result<MapReport> {
+    Ok(evaluate(
+        &CellMap::read_png(gt_png)?,
+        &CellMap::read_png(est_png)?,
+    ))
+}
+
 /// The IoUs with `est` placed at a given `offset` (estimate cell (c, r) on gt (c+dx, r+dy)).
 pub fn iou_at(gt: &CellMap, est: &CellMap, offset: [i64; 2]) -> MapReport {
     let [dx, dy] = offset;

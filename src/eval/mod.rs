@@ -186,9 +186,7 @@ fn run_ate(args: &AteArgs) -> Result<()> {
 }
 
 fn run_map(args: &MapArgs) -> Result<()> {
-    let gt = map::CellMap::read_png(&args.ground_truth)?;
-    let est = map::CellMap::read_png(&args.map)?;
-    let report = map::evaluate(&gt, &est);
+    let report = map::evaluate_files(&args.ground_truth, &args.map)?;
     if args.json {
         eprintln!(
             "alignment offset: dx = {} cells, dy = {} cells",
