@@ -1,0 +1,241 @@
+//! `gridslam run INPUT --out DIR`: the 2D pipeline. It only wires the stages —
+//! dataset → odometry → matching → graph → maps → outputs — and times each one.
+
+use crate::config::Config;
+use crate::dataset::{self, Dataset2d, DatasetFormat};
+use crate::error::{Error, Result};
+use crate::geometry::{Point, Rigid2};
+use crate::maps::{OccupancyGrid, build_map};
+use crate::matching::ScanToMap;
+use crate::outputs::atomic::{OutputDir, write_json};
+use crate::outputs::report::StageTimer;
+use crate::outputs::{mapfiles, plot, tum};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// `--format` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    /// ECE 276A course layout (a folder with `data/Encoders{N}.npz`, ...).
+    Ece276a,
+    /// CARMEN log (`.clf`, `.log`, optionally `.bz2` / `.gz`).
+    Carmen,
+}
+
+/// Command-line arguments of `gridslam run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// A dataset folder (ECE 276A layout) or a CARMEN log file.
+    pub input: PathBuf,
+    /// Output folder (built under a temporary name, renamed when complete).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Input format; detected from INPUT when omitted.
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
+    /// ECE 276A: process only dataset N (default: every N found, into DIR/N/).
+    #[arg(long)]
+    pub dataset: Option<u32>,
+    /// TOML file overriding any subset of the defaults (see `gridslam config`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Write an interactive rerun recording (needs the `rerun` cargo feature).
+    #[arg(long)]
+    pub rerun: Option<PathBuf>,
+}
+
+/// Everything one run produced, as plain data (the demo and the tests read it).
+pub struct SlamRun {
+    pub dataset_name: String,
+    /// Scan times (s): the stamps of every trajectory.
+    pub times_s: Vec<f64>,
+    /// `T_world_robot` from odometry at every scan.
+    pub odometry: Vec<Rigid2>,
+    /// `T_world_robot` from scan matching at every scan.
+    pub icp: Vec<Rigid2>,
+    /// Valid scan endpoints in the robot frame (m).
+    pub scans_robot: Vec<Vec<Point<2>>>,
+    pub map_odometry: OccupancyGrid,
+    pub map_icp: OccupancyGrid,
+    pub report: RunReport,
+}
+
+/// `report.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    pub input: String,
+    pub format: String,
+    pub scans: usize,
+    /// Readings dropped as NaN/inf or outside [range_min, range_max).
+    pub invalid_readings: usize,
+    /// Readings at the sensor's maximum range ("no return").
+    pub max_range_readings: usize,
+    /// Scans whose ICP result was implausible, replaced by the odometry increment.
+    pub icp_fallbacks: usize,
+    /// Per-stage wall seconds, in pipeline order.
+    pub stages: serde_json::Map<String, serde_json::Value>,
+    pub total_seconds: f64,
+}
+
+/// Runs the `run` subcommand.
+pub fn run(args: &RunArgs) -> Result<()> {
+    if args.rerun.is_some() && !cfg!(feature = "rerun") {
+        return Err(Error::msg(
+            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
+        ));
+    }
+    let config = Config::load(args.config.as_deref())?;
+    let format = match args.format {
+        Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
+        Some(FormatArg::Carmen) => DatasetFormat::Carmen,
+        None => dataset::detect_format(&args.input)?,
+    };
+    let out = OutputDir::create(&args.out)?;
+    match format {
+        DatasetFormat::Carmen => {
+            let timer = StageTimer::start();
+            let data = dataset::carmen::load_carmen(&args.input, &config.carmen)?;
+            process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+        }
+        DatasetFormat::Ece276a => {
+            let indices = match args.dataset {
+                Some(n) => vec![n],
+                None => dataset::ece276a::find_indices(&args.input)?,
+            };
+            for n in indices {
+                let timer = StageTimer::start();
+                let data = dataset::load_ece276a(&args.input, n)?;
+                let dir = out.file(&n.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+                process_dataset(data, &config, &dir, timer, !args.quiet)?;
+            }
+        }
+    }
+    let target = out.commit()?;
+    if !args.quiet {
+        eprintln!("wrote {}", target.display());
+    }
+    Ok(())
+}
+
+/// Runs every stage on one dataset and writes its outputs into `dir`.
+pub fn process_dataset(data: Dataset2d, config: &Config, dir: &Path, mut timer: StageTimer, progress: bool) -> Result<SlamRun> {
+    timer.lap("load");
+    let run = slam(&data, config, &mut timer, progress)?;
+    write_outputs(&run, dir)?;
+    timer.lap("outputs");
+    let mut run = run;
+    run.report.stages = timer.stages_json();
+    run.report.total_seconds = timer.total_seconds();
+    write_json(&dir.join("report.json"), &run.report)?;
+    Ok(run)
+}
+
+/// The SLAM stages proper, no file output.
+pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress: bool) -> Result<SlamRun> {
+    let times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
+    let odometry = crate::odometry::poses_at(&data.odometry, &times_s, &config.odometry)
+        .map_err(|e| e.in_file(&data.path))?;
+    timer.lap("odometry");
+
+    let mut invalid_readings = 0;
+    let mut max_range_readings = 0;
+    let scans_robot: Vec<Vec<Point<2>>> = data
+        .scans
+        .iter()
+        .map(|scan| {
+            let pts = scan.points_robot(&data.t_robot_lidar);
+            invalid_readings += pts.invalid;
+            max_range_readings += pts.max_range;
+            pts.points
+        })
+        .collect();
+    timer.lap("scan_points");
+
+    let (icp, icp_fallbacks) = match_scans(&scans_robot, &odometry, config, progress);
+    timer.lap("matching");
+
+    let sensor_robot = data.t_robot_lidar.translation;
+    let (map_odometry, map_icp) = std::thread::scope(|s| {
+        let odo = s.spawn(|| build_map(&scans_robot, &odometry, sensor_robot, &config.mapping));
+        let icp_map = build_map(&scans_robot, &icp, sensor_robot, &config.mapping);
+        (odo.join().expect("map thread panicked"), icp_map)
+    });
+    timer.lap("maps");
+
+    Ok(SlamRun {
+        dataset_name: data.name.clone(),
+        report: RunReport {
+            input: data.path.display().to_string(),
+            format: data.format.name().to_string(),
+            scans: data.scans.len(),
+            invalid_readings,
+            max_range_readings,
+            icp_fallbacks,
+            stages: Default::default(),
+            total_seconds: 0.0,
+        },
+        times_s,
+        odometry,
+        icp,
+        scans_robot,
+        map_odometry,
+        map_icp,
+    })
+}
+
+/// Scan-to-map ICP seeded by the odometry increment; returns `T_world_robot` per scan and
+/// the number of fallbacks to the odometry increment.
+pub fn match_scans(scans_robot: &[Vec<Point<2>>], odometry: &[Rigid2], config: &Config, progress: bool) -> (Vec<Rigid2>, usize) {
+    let mut matcher = ScanToMap::<2>::new(config.matching);
+    let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
+    let mut fallbacks = 0;
+    let bar = crate::outputs::progress::bar(scans_robot.len() as u64, "matching", progress);
+    for (i, scan) in scans_robot.iter().enumerate() {
+        let predicted = match i {
+            0 => odometry[0],
+            _ => poses[i - 1].compose(&odometry[i - 1].between(&odometry[i])),
+        };
+        let registered = matcher.register(scan, &predicted);
+        matcher.update_threshold(&predicted, &registered.pose);
+        fallbacks += registered.fallback as usize;
+        poses.push(registered.pose);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    (poses, fallbacks)
+}
+
+fn xy(poses: &[Rigid2]) -> Vec<[f64; 2]> {
+    poses.iter().map(|p| [p.x(), p.y()]).collect()
+}
+
+/// Colours of the trajectories in every picture.
+pub const COLOUR_ODOMETRY: [u8; 3] = [230, 120, 20];
+pub const COLOUR_ICP: [u8; 3] = [30, 110, 220];
+pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
+
+fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
+    tum::write_tum_2d(&dir.join("trajectory_odometry.tum"), &run.times_s, &run.odometry)?;
+    tum::write_tum_2d(&dir.join("trajectory_icp.tum"), &run.times_s, &run.icp)?;
+    let (odo_xy, icp_xy) = (xy(&run.odometry), xy(&run.icp));
+    mapfiles::write_map_png(&dir.join("map_odometry.png"), &run.map_odometry, &[(&odo_xy, COLOUR_ODOMETRY)])?;
+    mapfiles::write_map_png(&dir.join("map_icp.png"), &run.map_icp, &[(&icp_xy, COLOUR_ICP)])?;
+    mapfiles::write_map_server(&dir.join("map_icp.pgm"), &dir.join("map_icp.yaml"), &run.map_icp)?;
+    let tracks = vec![
+        plot::Track {
+            label: "odometry".into(),
+            colour: COLOUR_ODOMETRY,
+            points_xy_m: odo_xy,
+        },
+        plot::Track {
+            label: "ICP".into(),
+            colour: COLOUR_ICP,
+            points_xy_m: icp_xy,
+        },
+    ];
+    plot::write_trajectories_png(&dir.join("trajectories.png"), &tracks, &run.dataset_name)
+}
