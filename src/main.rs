@@ -15,24 +15,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-<<<<<<< HEAD
     /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
     Icp(gridslam::pipeline::icp_warmup::IcpArgs),
-=======
     /// Score a run: relations metric, ATE/RPE, map IoU.
     Eval(gridslam::eval::EvalArgs),
->>>>>>> h/out
 }
 
 fn main() {
     let cli = Cli::parse();
-<<<<<<< HEAD
     let result: gridslam::Result<()> = match &cli.command {
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
-=======
-    let result: gridslam::Result<()> = match cli.command {
-        Command::Eval(args) => gridslam::eval::run_eval(&args),
->>>>>>> h/out
+        Command::Eval(args) => gridslam::eval::run_eval(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");
