@@ -118,6 +118,20 @@ impl CarmenLog {
             .map(|(_, v)| v.as_str())
     }
 
+    /// Errors (naming the line) when the `ODOM` times go backwards after repair.
+    pub fn check_odom_time_order(&self, path: &Path) -> Result<()> {
+        check_monotone(path, "ODOM", self.odom.iter().map(|m| (m.time_s, m.line)))
+    }
+
+    /// Errors (naming the line) when the laser message times go backwards after repair.
+    pub fn check_laser_time_order(&self, path: &Path, kind: LaserKind) -> Result<()> {
+        let (tag, msgs) = match kind {
+            LaserKind::Flaser => ("FLASER", &self.flaser),
+            LaserKind::RobotLaser1 => ("ROBOTLASER1", &self.robotlaser),
+        };
+        check_monotone(path, tag, msgs.iter().map(|m| (m.time_s, m.line)))
+    }
+
     /// A numeric PARAM; `Err` when present but not a finite number.
     pub fn param_f64(&self, path: &Path, name: &str) -> Result<Option<f64>> {
         match self.param(name) {
@@ -159,7 +173,10 @@ fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
 }
 
 /// Reads and parses a CARMEN log (see the module docs); `repair` enables
-/// [`repair_time_stamps`]. Errors name the file and, for a bad line, its number.
+/// [`repair_time_stamps`]. Errors name the file and, for a bad line, its number. Time order is
+/// not checked here (a stream the caller does not use may be disordered, e.g. the zeroed ODOM
+/// lines of the "corrected" logs): call [`CarmenLog::check_laser_time_order`] /
+/// [`CarmenLog::check_odom_time_order`] for the streams used.
 pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
     let bytes = read_decompressed(path)?;
     let text = String::from_utf8_lossy(&bytes);
@@ -397,13 +414,6 @@ pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
     for (m, t) in log.robotlaser.iter_mut().zip(&robot_t) {
         m.time_s = *t;
     }
-    check_monotone(path, "ODOM", log.odom.iter().map(|m| (m.time_s, m.line)))?;
-    check_monotone(path, "FLASER", log.flaser.iter().map(|m| (m.time_s, m.line)))?;
-    check_monotone(
-        path,
-        "ROBOTLASER1",
-        log.robotlaser.iter().map(|m| (m.time_s, m.line)),
-    )?;
     Ok(log)
 }
 
@@ -450,7 +460,9 @@ pub fn has_leading_zero_glitch(streams: &[&[f64]]) -> bool {
 ///    choice per stamp is a 2-criterion shortest path (Viterbi) over the stream: fewest
 ///    backward steps, then the smallest sum of squared steps (regular spacing), then the
 ///    fewest changes.
-/// 2. A single stamp out of order between two ordered neighbours is replaced by their mean.
+/// 2. A single stamp out of order between two ordered neighbours is replaced by their mean
+///    (when either of the two stamps of a backward step could be the odd one, the choice giving
+///    the more regular spacing wins).
 ///
 /// Anything still going backwards is left for the caller to report.
 pub fn repair_time_stamps(times: &mut [f64], texts: &[&str], leading_zero_glitch: bool) -> usize {
@@ -540,25 +552,39 @@ fn repair_isolated_outliers(times: &mut [f64]) {
             continue;
         }
         // Low outlier at i: its neighbours are ordered without it.
-        let low_ok = i + 1 == n || times[i + 1] >= times[i - 1];
+        let low = (i + 1 == n || times[i + 1] >= times[i - 1]).then(|| {
+            if i + 1 == n {
+                times[i - 1]
+            } else {
+                0.5 * (times[i - 1] + times[i + 1])
+            }
+        });
         // High outlier at i−1.
-        let high_ok = i == 1 || times[i] >= times[i - 2];
-        match (low_ok, high_ok) {
-            (true, false) => {
-                times[i] = if i + 1 == n {
-                    times[i - 1]
-                } else {
-                    0.5 * (times[i - 1] + times[i + 1])
-                };
+        let high = (i == 1 || times[i] >= times[i - 2]).then(|| {
+            if i == 1 {
+                times[i]
+            } else {
+                0.5 * (times[i - 2] + times[i])
             }
-            (false, true) => {
-                times[i - 1] = if i == 1 {
-                    times[i]
+        });
+        // Both fit: keep the one giving the more regular spacing over the window.
+        let lo = i.saturating_sub(2);
+        let hi = (i + 2).min(n);
+        let roughness = |j: usize, v: f64| {
+            let w: Vec<f64> = (lo..hi).map(|k| if k == j { v } else { times[k] }).collect();
+            w.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>()
+        };
+        match (low, high) {
+            (Some(v), None) => times[i] = v,
+            (None, Some(v)) => times[i - 1] = v,
+            (Some(vl), Some(vh)) => {
+                if roughness(i, vl) <= roughness(i - 1, vh) {
+                    times[i] = vl;
                 } else {
-                    0.5 * (times[i - 2] + times[i])
-                };
+                    times[i - 1] = vh;
+                }
             }
-            _ => {}
+            (None, None) => {}
         }
     }
 }

@@ -371,11 +371,15 @@ pub fn load_carmen(path: &Path) -> Result<Dataset2d> {
 /// Loads a CARMEN log (`.clf` / `.log`, plain, `.bz2` or `.gz`).
 pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d> {
     let log = carmen::read_log(path, config.carmen_repair_time_stamps)?;
-    let lasers = match config.carmen_scan_source {
-        CarmenScanSource::Flaser => &log.flaser,
-        CarmenScanSource::Robotlaser1 => &log.robotlaser,
-        CarmenScanSource::Auto if !log.flaser.is_empty() => &log.flaser,
-        CarmenScanSource::Auto => &log.robotlaser,
+    let kind = match config.carmen_scan_source {
+        CarmenScanSource::Flaser => carmen::LaserKind::Flaser,
+        CarmenScanSource::Robotlaser1 => carmen::LaserKind::RobotLaser1,
+        CarmenScanSource::Auto if !log.flaser.is_empty() => carmen::LaserKind::Flaser,
+        CarmenScanSource::Auto => carmen::LaserKind::RobotLaser1,
+    };
+    let lasers = match kind {
+        carmen::LaserKind::Flaser => &log.flaser,
+        carmen::LaserKind::RobotLaser1 => &log.robotlaser,
     };
     if lasers.is_empty() {
         return Err(Error::file(
@@ -388,6 +392,7 @@ pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d
             ),
         ));
     }
+    log.check_laser_time_order(path, kind)?;
     let no_return_m = carmen_no_return_range(path, &log, lasers, config)?;
     let scans = lasers
         .iter()
@@ -418,6 +423,7 @@ pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d
             if log.odom.is_empty() {
                 return Err(Error::file(path, "no ODOM messages (carmen_odometry = \"odom\")"));
             }
+            log.check_odom_time_order(path)?;
             OdometrySource::Poses {
                 time_s: log.odom.iter().map(|m| m.time_s).collect(),
                 poses: log.odom.iter().map(|m| xy_yaw(m.pose)).collect(),
