@@ -162,7 +162,11 @@ pub fn wheel_imu_trajectory(
 }
 
 /// The gyro bias `config` asks for (given, or estimated over the stationary start).
-pub fn estimate_gyro_bias(encoders: &Encoders, imu: &Imu, config: &OdometryConfig) -> Result<GyroBias> {
+pub fn estimate_gyro_bias(
+    encoders: &Encoders,
+    imu: &Imu,
+    config: &OdometryConfig,
+) -> Result<GyroBias> {
     config.validate()?;
     check_encoders(encoders)?;
     check_imu(imu)?;
@@ -471,10 +475,7 @@ impl<'a> WheelImu<'a> {
             1.0
         };
         self.poses[k - 1]
-            .advance(
-                self.travel_m[k] * fraction,
-                self.yaw_between(k, start, t),
-            )
+            .advance(self.travel_m[k] * fraction, self.yaw_between(k, start, t))
             .to_rigid()
     }
 }

@@ -28,18 +28,29 @@ fn aces_counts_geometry_and_relations() {
     // 50 m readings are "no return".
     assert!((s.range_max_m - 49.995).abs() < 1e-9, "{}", s.range_max_m);
     assert_eq!(ds.t_robot_lidar.to_xy_yaw(), [0.0, 0.0, 0.0]);
-    let dropped: usize = ds.scans.iter().map(|s| s.points_robot(&ds.t_robot_lidar).n_max_range).sum();
+    let dropped: usize = ds
+        .scans
+        .iter()
+        .map(|s| s.points_robot(&ds.t_robot_lidar).n_max_range)
+        .sum();
     assert_eq!(dropped, 11139, "readings of exactly 50.00 m in aces.clf");
 
     // Every t1 / t2 of the benchmark relations is the logged ipc_timestamp of some FLASER.
     let mut stamps: Vec<f64> = ds.scans.iter().map(|s| s.logged_time_s).collect();
     stamps.sort_by(f64::total_cmp);
-    let relations = std::fs::read_to_string(real_data("carmen/radish_slamevaluation/aces.relations")).unwrap();
+    let relations =
+        std::fs::read_to_string(real_data("carmen/radish_slamevaluation/aces.relations")).unwrap();
     let mut n = 0;
     for line in relations.lines().filter(|l| !l.trim().is_empty()) {
-        let f: Vec<f64> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        let f: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| x.parse().unwrap())
+            .collect();
         for t in [f[0], f[1]] {
-            assert!(stamps.binary_search_by(|s| s.total_cmp(&t)).is_ok(), "relation stamp {t}");
+            assert!(
+                stamps.binary_search_by(|s| s.total_cmp(&t)).is_ok(),
+                "relation stamp {t}"
+            );
             n += 1;
         }
     }
@@ -68,34 +79,73 @@ fn intel_counts_and_time_stamp_repair() {
     // Line 26: `ODOM ... 976052858.404130` between .940967 (line 24) and .139632 (line 28).
     let m = log.odom.iter().find(|m| m.line == 26).unwrap();
     assert_eq!(m.ipc_timestamp, 976052858.404130);
-    assert!((m.time_s - 976052858.0404130).abs() < 1e-6, "{}", m.time_s);
+    assert!(
+        (m.time_s - 976_052_858.040_413).abs() < 1e-6,
+        "{}",
+        m.time_s
+    );
     // Afterwards every stream is monotone and ~10% of stamps fall in [s, s + 0.1).
     for w in log.flaser.windows(2) {
         assert!(w[1].time_s >= w[0].time_s);
     }
-    let low = log.flaser.iter().filter(|m| m.time_s - m.time_s.floor() < 0.1).count();
+    let low = log
+        .flaser
+        .iter()
+        .filter(|m| m.time_s - m.time_s.floor() < 0.1)
+        .count();
     assert!((low as f64 / 13631.0 - 0.1).abs() < 0.02, "{low}");
     // Without repair the log is rejected, naming the line.
-    let no_repair = dataset::DatasetConfig { carmen_repair_time_stamps: false, ..Default::default() };
-    let e = dataset::load_carmen_with(&path, &no_repair).unwrap_err().to_string();
-    assert!(e.contains("intel.clf.bz2: line ") && e.contains("goes backwards"), "{e}");
+    let no_repair = dataset::DatasetConfig {
+        carmen_repair_time_stamps: false,
+        ..Default::default()
+    };
+    let e = dataset::load_carmen_with(&path, &no_repair)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("intel.clf.bz2: line ") && e.contains("goes backwards"),
+        "{e}"
+    );
 
     let ds = dataset::load_carmen(&path).unwrap();
     assert_eq!(ds.scans.len(), 13631);
     assert!((ds.scans[0].range_max_m - 81.825).abs() < 1e-4);
-    let dropped: usize = ds.scans.iter().map(|s| s.points_robot(&ds.t_robot_lidar).n_max_range).sum();
+    let dropped: usize = ds
+        .scans
+        .iter()
+        .map(|s| s.points_robot(&ds.t_robot_lidar).n_max_range)
+        .sum();
     assert_eq!(dropped, 68313, "readings of 81.83 m in intel.clf");
 
     // The pose each FLASER carries vs the ODOM messages interpolated to the scan times.
     let times: Vec<f64> = ds.scans.iter().map(|s| s.time_s).collect();
-    let OdometrySource::Poses { poses: laser_odom, .. } = &ds.odometry else { panic!() };
+    let OdometrySource::Poses {
+        poses: laser_odom, ..
+    } = &ds.odometry
+    else {
+        panic!()
+    };
     let odom_cfg = dataset::DatasetConfig {
         carmen_odometry: dataset::CarmenOdometry::Odom,
         ..Default::default()
     };
     let ds_odom = dataset::load_carmen_with(&path, &odom_cfg).unwrap();
-    let OdometrySource::Poses { time_s: ot, poses: op } = &ds_odom.odometry else { panic!() };
-    let interpolated = odometry::poses_at(&OdometrySource::Poses { time_s: ot.clone(), poses: op.clone() }, &times, &OdometryConfig::default()).unwrap();
+    let OdometrySource::Poses {
+        time_s: ot,
+        poses: op,
+    } = &ds_odom.odometry
+    else {
+        panic!()
+    };
+    let interpolated = odometry::poses_at(
+        &OdometrySource::Poses {
+            time_s: ot.clone(),
+            poses: op.clone(),
+        },
+        &times,
+        &OdometryConfig::default(),
+    )
+    .unwrap();
     let from_laser = odometry::poses_at(&ds.odometry, &times, &OdometryConfig::default()).unwrap();
     let mut diffs: Vec<f64> = interpolated
         .iter()
@@ -117,7 +167,10 @@ fn intel_counts_and_time_stamp_repair() {
 #[test]
 fn corrected_gzip_logs() {
     let path = real_data("carmen/corrected_stachniss/intel-corrected.log.gz");
-    assert_eq!(dataset::detect_format(&path).unwrap(), DatasetFormat::Carmen);
+    assert_eq!(
+        dataset::detect_format(&path).unwrap(),
+        DatasetFormat::Carmen
+    );
     let log = carmen::read_log(&path, true).unwrap();
     assert_eq!(log.flaser.len(), 910);
     assert_eq!(log.odom.len(), 14541);
@@ -156,7 +209,11 @@ fn bench_parse_times() {
         std::fs::write(&plain, &bytes).unwrap();
         let t4 = std::time::Instant::now();
         let ds = dataset::load_carmen(&plain).unwrap();
-        println!("{name}: plain-text load_carmen {:.3} s ({} scans)", t4.elapsed().as_secs_f64(), ds.scans.len());
+        println!(
+            "{name}: plain-text load_carmen {:.3} s ({} scans)",
+            t4.elapsed().as_secs_f64(),
+            ds.scans.len()
+        );
         std::fs::remove_file(&plain).ok();
     }
 }

@@ -16,8 +16,7 @@ fn ece_root() -> std::path::PathBuf {
 #[test]
 fn real_recordings_have_the_documented_sizes() {
     let root = ece_root();
-    for (n, enc, imu, disp, rgb) in [(20, 4956, 12187, 2407, 2289), (21, 4789, 11730, 2188, 2112)]
-    {
+    for (n, enc, imu, disp, rgb) in [(20, 4956, 12187, 2407, 2289), (21, 4789, 11730, 2188, 2112)] {
         let r = ece276a::read_recording(&root, n).unwrap();
         assert_eq!(r.index, n);
         assert_eq!(r.encoders.counts.len(), enc);
@@ -33,19 +32,34 @@ fn real_recordings_have_the_documented_sizes() {
         let t0 = r.encoders.time_stamps[0];
         let first_second = r.encoders.time_stamps.iter().take_while(|&&t| t < t0 + 1.0);
         assert!(first_second.count() > 30);
-        for (c, _) in r.encoders.counts.iter().zip(&r.encoders.time_stamps).take_while(|(_, t)| **t < t0 + 1.0) {
+        for (c, _) in r
+            .encoders
+            .counts
+            .iter()
+            .zip(&r.encoders.time_stamps)
+            .take_while(|(_, t)| **t < t0 + 1.0)
+        {
             assert_eq!(*c, [0, 0, 0, 0]);
         }
         // Linear acceleration z is ~1 g (rows are x, y, z: checks the Fortran-order read).
         let az: f64 = r.imu.linear_acceleration.iter().map(|a| a[2]).sum::<f64>() / imu as f64;
         assert!((az - 1.0).abs() < 0.05, "mean a_z = {az} g");
         // Ticks are small per-reading increments, forward positive overall.
-        let total: i64 = r.encoders.counts.iter().flatten().map(|&c| i64::from(c)).sum();
+        let total: i64 = r
+            .encoders
+            .counts
+            .iter()
+            .flatten()
+            .map(|&c| i64::from(c))
+            .sum();
         assert!(total > 0);
         assert!(r.encoders.counts.iter().flatten().all(|c| c.abs() < 40));
     }
     assert_eq!(ece276a::find_indices(&root).unwrap(), vec![20, 21]);
-    assert_eq!(dataset::detect_format(&root).unwrap(), DatasetFormat::Ece276a);
+    assert_eq!(
+        dataset::detect_format(&root).unwrap(),
+        DatasetFormat::Ece276a
+    );
 }
 
 #[test]
@@ -59,14 +73,24 @@ fn rewriting_real_files_gives_identical_npy_entries() {
     ece276a::write_recording(dir.path(), &copy).unwrap();
     for (file, arrays) in [
         ("Encoders20.npz", &["counts", "time_stamps"][..]),
-        ("Imu20.npz", &["angular_velocity", "linear_acceleration", "time_stamps"][..]),
-        ("Kinect20.npz", &["disparity_time_stamps", "rgb_time_stamps"][..]),
+        (
+            "Imu20.npz",
+            &["angular_velocity", "linear_acceleration", "time_stamps"][..],
+        ),
+        (
+            "Kinect20.npz",
+            &["disparity_time_stamps", "rgb_time_stamps"][..],
+        ),
     ] {
         let mut ours = NpzFile::open(&dir.path().join("data").join(file)).unwrap();
         let mut theirs = NpzFile::open(&root.join("data").join(file)).unwrap();
         assert_eq!(ours.array_names(), theirs.array_names());
         for a in arrays {
-            assert_eq!(ours.npy_bytes(a).unwrap(), theirs.npy_bytes(a).unwrap(), "{file} {a}");
+            assert_eq!(
+                ours.npy_bytes(a).unwrap(),
+                theirs.npy_bytes(a).unwrap(),
+                "{file} {a}"
+            );
         }
     }
     assert_eq!(ece276a::read_recording(dir.path(), 20).unwrap(), copy);
@@ -90,7 +114,13 @@ fn sample_scan_points() {
     assert_eq!(a.shape, vec![1081]);
     let ranges: Vec<f32> = a.data.to_f64().iter().map(|&r| r as f32).collect();
     // float64 holding float32-rounded metres: the narrowing is exact.
-    assert!(a.data.to_f64().iter().zip(&ranges).all(|(&d, &f)| f64::from(f) == d));
+    assert!(
+        a.data
+            .to_f64()
+            .iter()
+            .zip(&ranges)
+            .all(|(&d, &f)| f64::from(f) == d)
+    );
     let scan = Scan2d {
         time_s: 0.0,
         logged_time_s: 0.0,
@@ -163,7 +193,15 @@ fn full_recording_round_trip_and_file_layout() {
     names.sort();
     assert_eq!(
         names,
-        ["angle_increment", "angle_max", "angle_min", "range_max", "range_min", "ranges", "time_stamps"]
+        [
+            "angle_increment",
+            "angle_max",
+            "angle_min",
+            "range_max",
+            "range_min",
+            "ranges",
+            "time_stamps"
+        ]
     );
     let expect = [
         ("angle_min", "<f8", vec![], npyz::Order::C),
@@ -180,18 +218,36 @@ fn full_recording_round_trip_and_file_layout() {
         assert_eq!(a.shape(), &shape[..], "{name}");
         assert_eq!(a.order(), order, "{name}");
     }
-    let range_max: Vec<i64> = npz.by_name("range_max").unwrap().unwrap().into_vec().unwrap();
+    let range_max: Vec<i64> = npz
+        .by_name("range_max")
+        .unwrap()
+        .unwrap()
+        .into_vec()
+        .unwrap();
     assert_eq!(range_max, vec![30]);
-    let inc: Vec<f64> = npz.by_name("angle_increment").unwrap().unwrap().into_vec().unwrap();
+    let inc: Vec<f64> = npz
+        .by_name("angle_increment")
+        .unwrap()
+        .unwrap()
+        .into_vec()
+        .unwrap();
     assert_eq!(inc, vec![0.00436332]);
     // Fortran order: the first 1081 stored values are scan 0.
     let ranges: Vec<f64> = npz.by_name("ranges").unwrap().unwrap().into_vec().unwrap();
     let h = recording.hokuyo.as_ref().unwrap();
-    assert!(ranges[..1081].iter().zip(&h.ranges[0]).all(|(&a, &b)| a == f64::from(b)));
+    assert!(
+        ranges[..1081]
+            .iter()
+            .zip(&h.ranges[0])
+            .all(|(&a, &b)| a == f64::from(b))
+    );
     // The zip entries are DEFLATE-compressed.
     let zip = npz.zip_archive();
     for i in 0..zip.len() {
-        assert_eq!(zip.by_index(i).unwrap().compression(), npyz::zip::CompressionMethod::Deflated);
+        assert_eq!(
+            zip.by_index(i).unwrap().compression(),
+            npyz::zip::CompressionMethod::Deflated
+        );
     }
 
     // The unified 2D input.
@@ -218,13 +274,20 @@ fn full_recording_round_trip_and_file_layout() {
     // load_dataset finds the only index with a Hokuyo file.
     let auto = dataset::load_dataset(dir.path(), None, &Default::default()).unwrap();
     assert_eq!(auto.scans.len(), 4962);
-    assert_eq!(dataset::detect_format(&dir.path().join("data")).unwrap(), DatasetFormat::Ece276a);
+    assert_eq!(
+        dataset::detect_format(&dir.path().join("data")).unwrap(),
+        DatasetFormat::Ece276a
+    );
 }
 
 #[test]
 fn hokuyo_is_required_for_the_2d_pipeline() {
-    let e = dataset::load_ece276a(&ece_root(), 20).unwrap_err().to_string();
+    let e = dataset::load_ece276a(&ece_root(), 20)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("Hokuyo20.npz") && e.contains("missing"), "{e}");
-    let e = dataset::load_dataset(&ece_root(), None, &Default::default()).unwrap_err().to_string();
+    let e = dataset::load_dataset(&ece_root(), None, &Default::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no Hokuyo"), "{e}");
 }

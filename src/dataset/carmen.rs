@@ -220,10 +220,7 @@ impl LineCtx<'_> {
         if fields.len() == n {
             Ok(())
         } else {
-            Err(self.err(format!(
-                "has {} fields, expected {n}{why}",
-                fields.len()
-            )))
+            Err(self.err(format!("has {} fields, expected {n}{why}", fields.len())))
         }
     }
 
@@ -417,11 +414,7 @@ pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
     Ok(log)
 }
 
-fn check_monotone(
-    path: &Path,
-    tag: &str,
-    times: impl Iterator<Item = (f64, usize)>,
-) -> Result<()> {
+fn check_monotone(path: &Path, tag: &str, times: impl Iterator<Item = (f64, usize)>) -> Result<()> {
     let mut prev: Option<(f64, usize)> = None;
     for (t, line) in times {
         if let Some((tp, lp)) = prev
@@ -571,7 +564,9 @@ fn repair_isolated_outliers(times: &mut [f64]) {
         let lo = i.saturating_sub(2);
         let hi = (i + 2).min(n);
         let roughness = |j: usize, v: f64| {
-            let w: Vec<f64> = (lo..hi).map(|k| if k == j { v } else { times[k] }).collect();
+            let w: Vec<f64> = (lo..hi)
+                .map(|k| if k == j { v } else { times[k] })
+                .collect();
             w.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>()
         };
         match (low, high) {

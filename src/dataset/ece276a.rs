@@ -325,7 +325,10 @@ pub fn write_imu(path: &Path, imu: &Imu) -> Result<()> {
 pub fn write_hokuyo(path: &Path, hokuyo: &Hokuyo) -> Result<()> {
     let beams = hokuyo.ranges.first().map_or(0, Vec::len);
     if beams == 0 {
-        return Err(Error::file(path, "cannot write a Hokuyo file without scans"));
+        return Err(Error::file(
+            path,
+            "cannot write a Hokuyo file without scans",
+        ));
     }
     if let Some(k) = hokuyo.ranges.iter().position(|r| r.len() != beams) {
         return Err(Error::file(
@@ -342,14 +345,23 @@ pub fn write_hokuyo(path: &Path, hokuyo: &Hokuyo) -> Result<()> {
     npz.add("angle_max", &scalar(hokuyo.angle_max))?;
     npz.add(
         "angle_increment",
-        &NpyArray::new(vec![1, 1], false, NpyData::F64(vec![hokuyo.angle_increment]))?,
+        &NpyArray::new(
+            vec![1, 1],
+            false,
+            NpyData::F64(vec![hokuyo.angle_increment]),
+        )?,
     )?;
     npz.add("range_min", &scalar(hokuyo.range_min))?;
     npz.add(
         "range_max",
         &NpyArray::scalar(NpyData::I64(vec![hokuyo.range_max])),
     )?;
-    let flat = hokuyo.ranges.iter().flatten().map(|&r| f64::from(r)).collect();
+    let flat = hokuyo
+        .ranges
+        .iter()
+        .flatten()
+        .map(|&r| f64::from(r))
+        .collect();
     npz.add("ranges", &fortran(path, beams, NpyData::F64(flat))?)?;
     npz.add("time_stamps", &vector(&hokuyo.time_stamps))?;
     npz.finish()

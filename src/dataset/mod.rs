@@ -230,9 +230,9 @@ fn ece276a_root(path: &Path) -> Option<PathBuf> {
     let has_encoders = |dir: &Path| {
         std::fs::read_dir(dir).ok().is_some_and(|entries| {
             entries.flatten().any(|e| {
-                e.file_name().to_str().is_some_and(|n| {
-                    n.starts_with("Encoders") && n.ends_with(".npz")
-                })
+                e.file_name()
+                    .to_str()
+                    .is_some_and(|n| n.starts_with("Encoders") && n.ends_with(".npz"))
             })
         })
     };
@@ -327,7 +327,9 @@ pub fn load_ece276a_with(root: &Path, index: u32, config: &DatasetConfig) -> Res
         return Err(Error::file(&hokuyo_path, "missing"));
     };
     if !config.ece276a_lidar_forward_m.is_finite() {
-        return Err(Error::msg("dataset config: ece276a_lidar_forward_m must be finite"));
+        return Err(Error::msg(
+            "dataset config: ece276a_lidar_forward_m must be finite",
+        ));
     }
     let scans = hokuyo
         .ranges
@@ -421,7 +423,10 @@ pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d
         },
         CarmenOdometry::Odom => {
             if log.odom.is_empty() {
-                return Err(Error::file(path, "no ODOM messages (carmen_odometry = \"odom\")"));
+                return Err(Error::file(
+                    path,
+                    "no ODOM messages (carmen_odometry = \"odom\")",
+                ));
             }
             log.check_odom_time_order(path)?;
             OdometrySource::Poses {

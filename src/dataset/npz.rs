@@ -246,7 +246,7 @@ impl NpyArray {
 
     /// A Fortran-order (rows, N) array from its columns concatenated (column c = record c).
     pub fn fortran_columns(rows: usize, data: NpyData) -> Result<Self> {
-        if rows == 0 || data.len() % rows != 0 {
+        if rows == 0 || !data.len().is_multiple_of(rows) {
             return Err(Error::msg(format!(
                 "{} elements do not split into columns of {rows}",
                 data.len()
@@ -666,11 +666,17 @@ mod tests {
     fn round_trip_scalars_and_orders() {
         let s = NpyArray::scalar(NpyData::I64(vec![30]));
         assert_eq!(parse_npy(&npy_bytes(&s)).unwrap(), s);
-        let m = NpyArray::new(vec![2, 3], false, NpyData::F32(vec![1., 2., 3., 4., 5., 6.])).unwrap();
+        let m = NpyArray::new(
+            vec![2, 3],
+            false,
+            NpyData::F32(vec![1., 2., 3., 4., 5., 6.]),
+        )
+        .unwrap();
         let back = parse_npy(&npy_bytes(&m)).unwrap();
         assert_eq!(back, m);
         assert_eq!(back.data.to_f64()[back.index2(1, 0)], 4.0);
-        let f = NpyArray::new(vec![2, 3], true, NpyData::F32(vec![1., 4., 2., 5., 3., 6.])).unwrap();
+        let f =
+            NpyArray::new(vec![2, 3], true, NpyData::F32(vec![1., 4., 2., 5., 3., 6.])).unwrap();
         let back = parse_npy(&npy_bytes(&f)).unwrap();
         assert_eq!(back.data.to_f64()[back.index2(1, 0)], 4.0);
     }
