@@ -531,3 +531,64 @@ fn odometry_rejects_bad_numbers_and_times() {
             .contains("m_per_tick must be a positive number")
     );
 }
+
+#[test]
+fn robotlaser1_and_laser_offset_from_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    // n = 3 ranges, 0 remissions; robot at (1, 1, π/2), laser 0.2 m ahead of it.
+    let line = |t: f64| {
+        format!(
+            "ROBOTLASER1 0 -1.5 3.0 0.75 30.0 0.01 0 3 1.0 30.0 nan 0 1.0 1.2 1.5707963267948966 1.0 1.0 1.5707963267948966 0 0 0 0 0 {t} host {t}\n"
+        )
+    };
+    let p = write_text(
+        dir.path(),
+        "robot.log",
+        &format!("{}{}", line(5.0), line(5.1)),
+    );
+    let ds = dataset::load_carmen(&p).unwrap();
+    assert_eq!(ds.scans.len(), 2);
+    let s = &ds.scans[0];
+    assert_eq!(
+        (s.angle_min_rad, s.angle_increment_rad, s.range_max_m),
+        (-1.5, 0.75, 30.0)
+    );
+    let [x, y, yaw] = ds.t_robot_lidar.to_xy_yaw();
+    assert!((x - 0.2).abs() < 1e-12 && y.abs() < 1e-12 && yaw.abs() < 1e-12);
+    let pts = s.points_robot(&ds.t_robot_lidar);
+    assert_eq!(
+        (pts.points_robot.len(), pts.n_max_range, pts.n_invalid),
+        (1, 1, 1)
+    );
+    let p = write_text(
+        dir.path(),
+        "robot_short.log",
+        "ROBOTLASER1 0 -1.5 3.0 0.75 30.0 0.01 0 3 1.0 30.0 nan 0 1 2\n",
+    );
+    let e = err_text(dataset::load_carmen(&p));
+    assert!(
+        e.ends_with("line 1: ROBOTLASER1 has 15 fields, expected 27 for 3 ranges and 0 remissions"),
+        "{e}"
+    );
+}
+
+#[test]
+fn configs_round_trip_through_toml() {
+    let d = dataset::DatasetConfig::default();
+    let text = toml::to_string(&d).unwrap();
+    assert_eq!(toml::from_str::<dataset::DatasetConfig>(&text).unwrap(), d);
+    let o = OdometryConfig::default();
+    let text = toml::to_string(&o).unwrap();
+    assert_eq!(toml::from_str::<OdometryConfig>(&text).unwrap(), o);
+    let custom: OdometryConfig =
+        toml::from_str("yaw_source = \"wheels\"\ngyro_bias_window_max_s = 1.0").unwrap();
+    assert_eq!(custom.yaw_source, odometry::YawSource::Wheels);
+    assert_eq!(custom.gyro_bias_window_max_s, Some(1.0));
+    assert!(toml::from_str::<OdometryConfig>("bogus = 1").is_err());
+    let c: dataset::DatasetConfig =
+        toml::from_str("carmen_flaser_angle_step = \"pi_over_n_minus_1\"").unwrap();
+    assert_eq!(
+        c.carmen_flaser_angle_step.step_rad(180),
+        std::f64::consts::PI / 179.0
+    );
+}

@@ -275,6 +275,15 @@ fn real_wheel_imu_odometry_20_and_21() {
             .collect();
         assert_eq!(still.len(), b.samples);
         let end = traj.poses.last().unwrap();
+        let first_second_cfg = OdometryConfig {
+            gyro_bias_window_max_s: Some(1.0),
+            ..Default::default()
+        };
+        let alt = odometry::wheel_imu_trajectory(&r.encoders, &r.imu, &first_second_cfg).unwrap();
+        println!(
+            "dataset {n}: with the first-second bias the end yaw is {:.3} rad",
+            alt.poses.last().unwrap().yaw()
+        );
         println!(
             "dataset {n}: path {length:.2} m, end ({:.2}, {:.2}) m, yaw {:.3} rad; bias {:.5} rad/s over {:.2} s ({} samples), first second {:.5}",
             end.x(),

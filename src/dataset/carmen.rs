@@ -27,6 +27,7 @@ pub enum FlaserAngleStep {
     /// Always π/n.
     PiOverN,
     /// Always π/(n−1) (`linspace(-pi/2, pi/2, n)`, as acschaefer/ple's carmenread.m).
+    #[serde(rename = "pi_over_n_minus_1")]
     PiOverNMinus1,
 }
 
