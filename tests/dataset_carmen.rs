@@ -194,15 +194,19 @@ fn bench_parse_times() {
         let text = String::from_utf8_lossy(&bytes);
         let log = carmen::parse_log(&path, &text, true).unwrap();
         let t2 = std::time::Instant::now();
-        let ds = dataset::load_carmen(&path).unwrap();
+        let streamed = carmen::read_log(&path, true).unwrap();
         let t3 = std::time::Instant::now();
+        let ds = dataset::load_carmen(&path).unwrap();
+        let t4 = std::time::Instant::now();
         println!(
-            "{name}: {:.1} MB, bunzip2 {:.3} s, parse {:.3} s ({} FLASER), full load_carmen {:.3} s ({} scans)",
+            "{name}: {:.1} MB; bunzip2 alone {:.3} s, parse alone {:.3} s ({} FLASER); read_log (bunzip2 on a 2nd thread + parse) {:.3} s ({} FLASER); load_carmen {:.3} s ({} scans)",
             bytes.len() as f64 / 1e6,
             (t1 - t0).as_secs_f64(),
             (t2 - t1).as_secs_f64(),
             log.flaser.len(),
             (t3 - t2).as_secs_f64(),
+            streamed.flaser.len(),
+            (t4 - t3).as_secs_f64(),
             ds.scans.len()
         );
         let plain = std::env::temp_dir().join(format!("gridslam-bench-{name}.clf"));

@@ -179,9 +179,74 @@ fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
 /// lines of the "corrected" logs): call [`CarmenLog::check_laser_time_order`] /
 /// [`CarmenLog::check_odom_time_order`] for the streams used.
 pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
-    let bytes = read_decompressed(path)?;
-    let text = String::from_utf8_lossy(&bytes);
-    parse_log(path, &text, repair)
+    let raw = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+    let mut parser = LogParser::new(path);
+    if raw.starts_with(b"BZh") {
+        let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
+        parse_streaming(&mut parser, decoder, "bzip2")?;
+    } else if raw.starts_with(&[0x1f, 0x8b]) {
+        let decoder = flate2::read::MultiGzDecoder::new(&raw[..]);
+        parse_streaming(&mut parser, decoder, "gzip")?;
+    } else {
+        parser.text(&String::from_utf8_lossy(&raw))?;
+    }
+    Ok(parser.finish(repair))
+}
+
+/// Decompresses on a second thread while this one parses (decompression dominates: ~0.4 s
+/// for Intel's 16 MB), handing over 1 MiB chunks cut at line ends.
+fn parse_streaming(
+    parser: &mut LogParser<'_>,
+    mut decoder: impl Read + Send,
+    format: &str,
+) -> Result<()> {
+    const CHUNK: usize = 1 << 20;
+    let path = parser.path;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<std::io::Result<Vec<u8>>>(4);
+    std::thread::scope(|scope| {
+        scope.spawn(move || {
+            loop {
+                let mut buf = vec![0u8; CHUNK];
+                let mut filled = 0;
+                let result = loop {
+                    match decoder.read(&mut buf[filled..]) {
+                        Ok(0) => break Ok(()),
+                        Ok(n) => {
+                            filled += n;
+                            if filled == CHUNK {
+                                break Ok(());
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Err(e) => break Err(e),
+                    }
+                };
+                buf.truncate(filled);
+                let done = filled < CHUNK;
+                let message = match result {
+                    Ok(()) => Ok(buf),
+                    Err(e) => Err(e),
+                };
+                let failed = message.is_err();
+                // The parser hung up (it found a bad line): stop decompressing.
+                if tx.send(message).is_err() || failed || done {
+                    return;
+                }
+            }
+        });
+        let mut carry: Vec<u8> = Vec::new();
+        for chunk in rx {
+            let chunk = chunk.map_err(|e| {
+                Error::file(path, format!("corrupt or truncated {format} data: {e}"))
+            })?;
+            carry.extend_from_slice(&chunk);
+            if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
+                parser.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;
+                carry.drain(..=last_newline);
+            }
+        }
+        parser.text(&String::from_utf8_lossy(&carry))
+    })
 }
 
 /// Per-line context for error messages.
@@ -283,66 +348,113 @@ const SKIPPED_TAGS: &[&str] = &[
 
 /// Parses log text; `path` is only used in messages.
 pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
-    let mut log = CarmenLog::default();
-    // Text of each ipc_timestamp (needed by the repair), per stream.
-    let mut stamp_text: [Vec<&str>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-    let mut fields: Vec<&str> = Vec::with_capacity(512);
-    for (i, raw_line) in text.lines().enumerate() {
-        let line = raw_line.trim_start();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        fields.clear();
-        fields.extend(line.split_ascii_whitespace());
-        let tag = fields[0];
-        let ctx = LineCtx {
+    let mut parser = LogParser::new(path);
+    parser.text(text)?;
+    Ok(parser.finish(repair))
+}
+
+/// The digits of a logged time stamp that the leading-zero repair needs.
+type StampDigits = Option<(i64, u32, u8)>;
+
+/// `"976052858.404130"` → (976052858, 404130, 1 trailing zero); `None` unless the fraction
+/// has exactly 6 digits.
+fn stamp_digits(text: &str) -> StampDigits {
+    let (int_part, frac) = text.split_once('.')?;
+    if frac.len() != 6 || !frac.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let zeros = frac.len() - frac.trim_end_matches('0').len();
+    Some((int_part.parse().ok()?, frac.parse().ok()?, zeros as u8))
+}
+
+/// Incremental parser: feed text (whole lines) with [`LogParser::text`], then
+/// [`LogParser::finish`].
+struct LogParser<'a> {
+    path: &'a Path,
+    log: CarmenLog,
+    /// Lines seen so far.
+    line: usize,
+    /// Per stream (ODOM, FLASER, ROBOTLASER1): each stamp's digits.
+    digits: [Vec<StampDigits>; 3],
+}
+
+impl<'a> LogParser<'a> {
+    fn new(path: &'a Path) -> Self {
+        Self {
             path,
-            line: i + 1,
+            log: CarmenLog::default(),
+            line: 0,
+            digits: [Vec::new(), Vec::new(), Vec::new()],
+        }
+    }
+
+    fn text(&mut self, text: &str) -> Result<()> {
+        let mut fields: Vec<&str> = Vec::with_capacity(512);
+        for raw_line in text.lines() {
+            self.line += 1;
+            let line = raw_line.trim_start();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            fields.clear();
+            fields.extend(line.split_ascii_whitespace());
+            self.message(&fields)?;
+        }
+        Ok(())
+    }
+
+    fn message(&mut self, fields: &[&str]) -> Result<()> {
+        let log = &mut self.log;
+        let tag = fields[0];
+        let line = self.line;
+        let ctx = LineCtx {
+            path: self.path,
+            line,
             tag,
         };
         match tag {
             "ODOM" => {
-                ctx.need(&fields, 10, "")?;
-                let (ipc, logger) = ctx.stamps(&fields, 7)?;
+                ctx.need(fields, 10, "")?;
+                let (ipc, logger) = ctx.stamps(fields, 7)?;
                 log.odom.push(OdomMessage {
-                    pose: ctx.pose(&fields, 1)?,
-                    tv: ctx.num(&fields, 4)?,
-                    rv: ctx.num(&fields, 5)?,
-                    accel: ctx.num(&fields, 6)?,
+                    pose: ctx.pose(fields, 1)?,
+                    tv: ctx.num(fields, 4)?,
+                    rv: ctx.num(fields, 5)?,
+                    accel: ctx.num(fields, 6)?,
                     ipc_timestamp: ipc,
                     time_s: ipc,
                     logger_timestamp: logger,
-                    line: i + 1,
+                    line,
                 });
-                stamp_text[0].push(fields[7]);
+                self.digits[0].push(stamp_digits(fields[7]));
             }
             "FLASER" => {
                 if fields.len() < 2 {
                     return Err(ctx.err("has no beam count"));
                 }
-                let n = ctx.count(&fields, 1)?;
-                ctx.need(&fields, n + 11, &format!(" for {n} ranges"))?;
-                let (ipc, logger) = ctx.stamps(&fields, n + 8)?;
+                let n = ctx.count(fields, 1)?;
+                ctx.need(fields, n + 11, &format!(" for {n} ranges"))?;
+                let (ipc, logger) = ctx.stamps(fields, n + 8)?;
                 log.flaser.push(LaserMessage {
                     kind: LaserKind::Flaser,
                     ranges: ctx.ranges(&fields[2..2 + n])?,
                     start_angle_rad: None,
                     angular_resolution_rad: None,
                     max_range_m: None,
-                    laser_pose: ctx.pose(&fields, n + 2)?,
-                    robot_pose: ctx.pose(&fields, n + 5)?,
+                    laser_pose: ctx.pose(fields, n + 2)?,
+                    robot_pose: ctx.pose(fields, n + 5)?,
                     ipc_timestamp: ipc,
                     time_s: ipc,
                     logger_timestamp: logger,
-                    line: i + 1,
+                    line,
                 });
-                stamp_text[1].push(fields[n + 8]);
+                self.digits[1].push(stamp_digits(fields[n + 8]));
             }
             "ROBOTLASER1" => {
                 if fields.len() < 10 {
                     return Err(ctx.err(format!("has {} fields, too few", fields.len())));
                 }
-                let n = ctx.count(&fields, 8)?;
+                let n = ctx.count(fields, 8)?;
                 let rem_at = 9 + n;
                 if fields.len() <= rem_at {
                     return Err(ctx.err(format!(
@@ -350,16 +462,16 @@ pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
                         fields.len()
                     )));
                 }
-                let k = ctx.count(&fields, rem_at)?;
+                let k = ctx.count(fields, rem_at)?;
                 let pose_at = rem_at + 1 + k;
                 ctx.need(
-                    &fields,
+                    fields,
                     pose_at + 14,
                     &format!(" for {n} ranges and {k} remissions"),
                 )?;
-                let (ipc, logger) = ctx.stamps(&fields, pose_at + 11)?;
-                let start = ctx.finite(&fields, 2, "start_angle")?;
-                let res = ctx.finite(&fields, 4, "angular_res")?;
+                let (ipc, logger) = ctx.stamps(fields, pose_at + 11)?;
+                let start = ctx.finite(fields, 2, "start_angle")?;
+                let res = ctx.finite(fields, 4, "angular_res")?;
                 if res <= 0.0 {
                     return Err(ctx.err(format!("has a non-positive angular_res {res}")));
                 }
@@ -368,15 +480,15 @@ pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
                     ranges: ctx.ranges(&fields[9..9 + n])?,
                     start_angle_rad: Some(start),
                     angular_resolution_rad: Some(res),
-                    max_range_m: Some(ctx.num(&fields, 5)?),
-                    laser_pose: ctx.pose(&fields, pose_at)?,
-                    robot_pose: ctx.pose(&fields, pose_at + 3)?,
+                    max_range_m: Some(ctx.num(fields, 5)?),
+                    laser_pose: ctx.pose(fields, pose_at)?,
+                    robot_pose: ctx.pose(fields, pose_at + 3)?,
                     ipc_timestamp: ipc,
                     time_s: ipc,
                     logger_timestamp: logger,
-                    line: i + 1,
+                    line,
                 });
-                stamp_text[2].push(fields[pose_at + 11]);
+                self.digits[2].push(stamp_digits(fields[pose_at + 11]));
             }
             "PARAM" => {
                 // Files write `PARAM name value [ipc_ts] host logger_ts`; only name and value
@@ -393,26 +505,32 @@ pub fn parse_log(path: &Path, text: &str, repair: bool) -> Result<CarmenLog> {
             _ if SKIPPED_TAGS.contains(&tag) => log.skipped_lines += 1,
             _ => log.unknown_lines += 1,
         }
+        Ok(())
     }
-    let mut odom_t: Vec<f64> = log.odom.iter().map(|m| m.ipc_timestamp).collect();
-    let mut flaser_t: Vec<f64> = log.flaser.iter().map(|m| m.ipc_timestamp).collect();
-    let mut robot_t: Vec<f64> = log.robotlaser.iter().map(|m| m.ipc_timestamp).collect();
-    if repair {
-        let glitch = has_leading_zero_glitch(&[&odom_t, &flaser_t, &robot_t]);
-        log.repaired_time_stamps = repair_time_stamps(&mut odom_t, &stamp_text[0], glitch)
-            + repair_time_stamps(&mut flaser_t, &stamp_text[1], glitch)
-            + repair_time_stamps(&mut robot_t, &stamp_text[2], glitch);
+
+    /// Repairs the time stamps (when `repair`) and returns the log.
+    fn finish(mut self, repair: bool) -> CarmenLog {
+        let log = &mut self.log;
+        let mut odom_t: Vec<f64> = log.odom.iter().map(|m| m.ipc_timestamp).collect();
+        let mut flaser_t: Vec<f64> = log.flaser.iter().map(|m| m.ipc_timestamp).collect();
+        let mut robot_t: Vec<f64> = log.robotlaser.iter().map(|m| m.ipc_timestamp).collect();
+        if repair {
+            let glitch = has_leading_zero_glitch(&[&odom_t, &flaser_t, &robot_t]);
+            log.repaired_time_stamps = repair_stream(&mut odom_t, &self.digits[0], glitch)
+                + repair_stream(&mut flaser_t, &self.digits[1], glitch)
+                + repair_stream(&mut robot_t, &self.digits[2], glitch);
+        }
+        for (m, t) in log.odom.iter_mut().zip(&odom_t) {
+            m.time_s = *t;
+        }
+        for (m, t) in log.flaser.iter_mut().zip(&flaser_t) {
+            m.time_s = *t;
+        }
+        for (m, t) in log.robotlaser.iter_mut().zip(&robot_t) {
+            m.time_s = *t;
+        }
+        self.log
     }
-    for (m, t) in log.odom.iter_mut().zip(&odom_t) {
-        m.time_s = *t;
-    }
-    for (m, t) in log.flaser.iter_mut().zip(&flaser_t) {
-        m.time_s = *t;
-    }
-    for (m, t) in log.robotlaser.iter_mut().zip(&robot_t) {
-        m.time_s = *t;
-    }
-    Ok(log)
 }
 
 fn check_monotone(path: &Path, tag: &str, times: impl Iterator<Item = (f64, usize)>) -> Result<()> {
@@ -460,9 +578,14 @@ pub fn has_leading_zero_glitch(streams: &[&[f64]]) -> bool {
 ///
 /// Anything still going backwards is left for the caller to report.
 pub fn repair_time_stamps(times: &mut [f64], texts: &[&str], leading_zero_glitch: bool) -> usize {
+    let digits: Vec<StampDigits> = texts.iter().map(|t| stamp_digits(t)).collect();
+    repair_stream(times, &digits, leading_zero_glitch)
+}
+
+fn repair_stream(times: &mut [f64], digits: &[StampDigits], leading_zero_glitch: bool) -> usize {
     let original = times.to_vec();
-    if leading_zero_glitch && times.len() == texts.len() {
-        viterbi_leading_zeros(times, texts);
+    if leading_zero_glitch && times.len() == digits.len() {
+        viterbi_leading_zeros(times, digits);
     }
     repair_isolated_outliers(times);
     times
@@ -473,33 +596,29 @@ pub fn repair_time_stamps(times: &mut [f64], texts: &[&str], leading_zero_glitch
 }
 
 /// Candidate true values of one stamp under the leading-zero glitch (the stamp itself first).
-fn glitch_candidates(t: f64, text: &str) -> Vec<f64> {
+fn glitch_candidates(t: f64, digits: StampDigits) -> Vec<f64> {
     let mut out = vec![t];
-    let Some((int_part, frac)) = text.split_once('.') else {
+    let Some((sec, frac, zeros)) = digits else {
         return out;
     };
-    if frac.len() != 6 || !frac.bytes().all(|b| b.is_ascii_digit()) || t - t.floor() < 0.1 {
+    if t - t.floor() < 0.1 {
         return out;
     }
-    let (Ok(sec), Ok(digits)) = (int_part.parse::<i64>(), frac.parse::<u32>()) else {
-        return out;
-    };
-    let zeros = frac.len() - frac.trim_end_matches('0').len();
-    for k in 1..=zeros.min(5) {
-        out.push(sec as f64 + f64::from(digits) / 10f64.powi(6 + k as i32));
+    for k in 1..=i32::from(zeros.min(5)) {
+        out.push(sec as f64 + f64::from(frac) / 10f64.powi(6 + k));
     }
     out
 }
 
-fn viterbi_leading_zeros(times: &mut [f64], texts: &[&str]) {
+fn viterbi_leading_zeros(times: &mut [f64], digits: &[StampDigits]) {
     let n = times.len();
     if n == 0 {
         return;
     }
     let options: Vec<Vec<f64>> = times
         .iter()
-        .zip(texts)
-        .map(|(&t, s)| glitch_candidates(t, s))
+        .zip(digits)
+        .map(|(&t, &d)| glitch_candidates(t, d))
         .collect();
     // Cost: (backward steps, sum of squared steps + 1e-9 per change level).
     type Cost = (u32, f64);
