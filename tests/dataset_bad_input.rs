@@ -592,3 +592,27 @@ fn configs_round_trip_through_toml() {
         std::f64::consts::PI / 179.0
     );
 }
+
+#[test]
+fn absurd_counts_do_not_overflow() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_text(
+        dir.path(),
+        "huge.clf",
+        "FLASER 18446744073709551615 1 2 3\n",
+    );
+    let e = err_text(dataset::load_carmen(&p));
+    assert!(e.contains("line 1: FLASER has 5 fields"), "{e}");
+    let p = write_text(
+        dir.path(),
+        "huge2.log",
+        "ROBOTLASER1 0 -1.5 3.0 0.75 30.0 0.01 0 18446744073709551615 1 2\n",
+    );
+    assert!(err_text(dataset::load_carmen(&p)).contains("too few"));
+    let p = write_text(
+        dir.path(),
+        "huge3.log",
+        "ROBOTLASER1 0 -1.5 3.0 0.75 30.0 0.01 0 1 1.0 18446744073709551615 1 2\n",
+    );
+    assert!(err_text(dataset::load_carmen(&p)).contains("line 1: ROBOTLASER1 has 13 fields"));
+}

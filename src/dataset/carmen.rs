@@ -398,7 +398,9 @@ impl<'a> LogParser<'a> {
             }
             fields.clear();
             fields.extend(line.split_ascii_whitespace());
-            self.message(&fields)?;
+            if !fields.is_empty() {
+                self.message(&fields)?;
+            }
         }
         Ok(())
     }
@@ -433,7 +435,7 @@ impl<'a> LogParser<'a> {
                     return Err(ctx.err("has no beam count"));
                 }
                 let n = ctx.count(fields, 1)?;
-                ctx.need(fields, n + 11, &format!(" for {n} ranges"))?;
+                ctx.need(fields, n.saturating_add(11), &format!(" for {n} ranges"))?;
                 let (ipc, logger) = ctx.stamps(fields, n + 8)?;
                 log.flaser.push(LaserMessage {
                     kind: LaserKind::Flaser,
@@ -455,7 +457,7 @@ impl<'a> LogParser<'a> {
                     return Err(ctx.err(format!("has {} fields, too few", fields.len())));
                 }
                 let n = ctx.count(fields, 8)?;
-                let rem_at = 9 + n;
+                let rem_at = n.saturating_add(9);
                 if fields.len() <= rem_at {
                     return Err(ctx.err(format!(
                         "has {} fields, too few for {n} ranges",
@@ -463,10 +465,10 @@ impl<'a> LogParser<'a> {
                     )));
                 }
                 let k = ctx.count(fields, rem_at)?;
-                let pose_at = rem_at + 1 + k;
+                let pose_at = rem_at.saturating_add(1).saturating_add(k);
                 ctx.need(
                     fields,
-                    pose_at + 14,
+                    pose_at.saturating_add(14),
                     &format!(" for {n} ranges and {k} remissions"),
                 )?;
                 let (ipc, logger) = ctx.stamps(fields, pose_at + 11)?;
