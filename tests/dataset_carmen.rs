@@ -125,27 +125,17 @@ fn intel_counts_and_time_stamp_repair() {
     else {
         panic!()
     };
-    let odom_cfg = dataset::DatasetConfig {
-        carmen_odometry: dataset::CarmenOdometry::Odom,
-        ..Default::default()
+    // ODOM poses as load_carmen_with(carmen_odometry = "odom") builds them, from the log above.
+    let odom_source = OdometrySource::Poses {
+        time_s: log.odom.iter().map(|m| m.time_s).collect(),
+        poses: log
+            .odom
+            .iter()
+            .map(|m| gridslam::geometry::Rigid2::from_xy_yaw(m.pose[0], m.pose[1], m.pose[2]))
+            .collect(),
     };
-    let ds_odom = dataset::load_carmen_with(&path, &odom_cfg).unwrap();
-    let OdometrySource::Poses {
-        time_s: ot,
-        poses: op,
-    } = &ds_odom.odometry
-    else {
-        panic!()
-    };
-    let interpolated = odometry::poses_at(
-        &OdometrySource::Poses {
-            time_s: ot.clone(),
-            poses: op.clone(),
-        },
-        &times,
-        &OdometryConfig::default(),
-    )
-    .unwrap();
+    let interpolated =
+        odometry::poses_at(&odom_source, &times, &OdometryConfig::default()).unwrap();
     let from_laser = odometry::poses_at(&ds.odometry, &times, &OdometryConfig::default()).unwrap();
     let mut diffs: Vec<f64> = interpolated
         .iter()

@@ -223,10 +223,7 @@ fn parse_streaming(
                 };
                 buf.truncate(filled);
                 let done = filled < CHUNK;
-                let message = match result {
-                    Ok(()) => Ok(buf),
-                    Err(e) => Err(e),
-                };
+                let message = result.map(|()| buf);
                 let failed = message.is_err();
                 // The parser hung up (it found a bad line): stop decompressing.
                 if tx.send(message).is_err() || failed || done {
