@@ -170,6 +170,26 @@ fn corrected_gzip_logs() {
     assert!(log.flaser.iter().all(|m| m.laser_pose == m.robot_pose));
     let ds = dataset::load_carmen(&path).unwrap();
     assert_eq!(ds.scans.len(), 910);
+    // Its (zeroed, unused) ODOM stream has a clock glitch the repair cannot place: only an
+    // error when that stream is asked for.
+    let odom_cfg = dataset::DatasetConfig {
+        carmen_odometry: dataset::CarmenOdometry::Odom,
+        ..Default::default()
+    };
+    let e = dataset::load_carmen_with(&path, &odom_cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("ODOM time stamp") && e.contains("goes backwards"),
+        "{e}"
+    );
+    // ACES' ODOM stream is clean: 7375 poses.
+    let aces = real_data("carmen/radish_slamevaluation/aces.clf.bz2");
+    let ds = dataset::load_carmen_with(&aces, &odom_cfg).unwrap();
+    let OdometrySource::Poses { time_s, poses } = &ds.odometry else {
+        panic!()
+    };
+    assert_eq!((time_s.len(), poses.len()), (7375, 7375));
 }
 
 /// Parse times (not asserted; run with `--ignored --nocapture`).
