@@ -14,7 +14,7 @@ use std::path::Path;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
-    pub carmen: crate::dataset::carmen::CarmenConfig,
+    pub dataset: crate::dataset::DatasetConfig,
     pub odometry: crate::odometry::OdometryConfig,
     pub matching: ScanToMapParams,
     pub mapping: MappingConfig,
@@ -36,7 +36,7 @@ impl Config {
             "# gridslam configuration: every value shown is the default.\n\
              # Pass a file with any subset of these to `gridslam run --config FILE`.\n",
         );
-        section(&mut out, "carmen", &self.carmen);
+        section(&mut out, "dataset", &self.dataset);
         section(&mut out, "odometry", &self.odometry);
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);

@@ -15,6 +15,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
+    Run(gridslam::pipeline::run2d::RunArgs),
+    /// Print the default configuration (TOML, documented).
+    Config,
     /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
     Icp(gridslam::pipeline::icp_warmup::IcpArgs),
     /// Score a run: relations metric, ATE/RPE, map IoU.
@@ -24,6 +28,8 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result: gridslam::Result<()> = match &cli.command {
+        Command::Run(args) => gridslam::pipeline::run2d::run(args),
+        Command::Config => gridslam::config::run_config(),
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
         Command::Eval(args) => gridslam::eval::run_eval(args),
     };

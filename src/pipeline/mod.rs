@@ -1,3 +1,4 @@
 //! Pipelines: each wires the stages for one CLI command and does nothing else.
 
 pub mod icp_warmup;
+pub mod run2d;
