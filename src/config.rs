@@ -51,8 +51,8 @@ fn section<T: Serialize + DocumentedFields>(out: &mut String, name: &str, value:
     let table = toml::Table::try_from(value).expect("config sections serialise to TOML tables");
     writeln!(out, "\n[{name}]").ok();
     for field in T::FIELD_NAMES {
-        let Some(v) = table.get(*field) else { continue };
-        if v.is_table() {
+        let value = table.get(*field);
+        if value.is_some_and(|v| v.is_table()) {
             continue;
         }
         if let Ok(doc) = T::get_field_docs(field) {
@@ -60,7 +60,11 @@ fn section<T: Serialize + DocumentedFields>(out: &mut String, name: &str, value:
                 writeln!(out, "# {}", line.trim()).ok();
             }
         }
-        writeln!(out, "{field} = {v}").ok();
+        match value {
+            Some(v) => writeln!(out, "{field} = {v}").ok(),
+            // An optional value that is unset by default: show the key, commented out.
+            None => writeln!(out, "# {field} = (unset)").ok(),
+        };
     }
 }
 

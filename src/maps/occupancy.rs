@@ -68,15 +68,15 @@ pub struct MappingConfig {
     /// Cell size (m).
     pub resolution_m: f64,
     /// Log-odds added to the cell a beam ends in (occupied evidence); ln(0.7/0.3) ≈ 0.85.
-    pub log_odds_hit: f32,
+    pub log_odds_hit: f64,
     /// Log-odds added to each cell a beam passes through (free evidence); ln(0.4/0.6) ≈ −0.4.
-    pub log_odds_miss: f32,
+    pub log_odds_miss: f64,
     /// Lower clamp of a cell's log-odds, so old free evidence can be overturned.
-    pub log_odds_min: f32,
+    pub log_odds_min: f64,
     /// Upper clamp of a cell's log-odds.
-    pub log_odds_max: f32,
+    pub log_odds_max: f64,
     /// |log-odds| at or below this renders as unknown.
-    pub unknown_band: f32,
+    pub unknown_band: f64,
     /// A scan is integrated only after the robot moved this far (m) since the last integrated
     /// scan (a motion filter, as in Cartographer), so a standing robot does not pile up
     /// evidence from one view ...
@@ -112,7 +112,7 @@ impl OccupancyGrid {
             width: 0,
             height: 0,
             log_odds: Vec::new(),
-            unknown_band: config.unknown_band,
+            unknown_band: config.unknown_band as f32,
         }
     }
 
@@ -208,17 +208,15 @@ impl OccupancyGrid {
         self.ensure_contains(min, max, config.growth_margin_m);
         let (sc, sr) = self.cell_index(sensor_world[0], sensor_world[1]);
         let width = self.width;
+        let (hit, miss) = (config.log_odds_hit as f32, config.log_odds_miss as f32);
+        let (lo, hi) = (config.log_odds_min as f32, config.log_odds_max as f32);
         for p in endpoints_world {
             let (ec, er) = self.cell_index(p[0], p[1]);
             let cells = &mut self.log_odds;
             super::bresenham::for_each_cell(sc, sr, ec, er, |c, r| {
                 let l = &mut cells[r as usize * width + c as usize];
-                let delta = if c == ec && r == er {
-                    config.log_odds_hit
-                } else {
-                    config.log_odds_miss
-                };
-                *l = (*l + delta).clamp(config.log_odds_min, config.log_odds_max);
+                let delta = if c == ec && r == er { hit } else { miss };
+                *l = (*l + delta).clamp(lo, hi);
             });
         }
     }
