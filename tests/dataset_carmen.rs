@@ -109,6 +109,11 @@ fn intel_counts_and_time_stamp_repair() {
 
     let ds = dataset::load_carmen(&path).unwrap();
     assert_eq!(ds.scans.len(), 13631);
+    println!("intel notes: {:?}", ds.notes);
+    assert!(ds.notes.contains(&format!(
+        "{} time stamps repaired",
+        log.repaired_time_stamps
+    )));
     assert!((ds.scans[0].range_max_m - 81.825).abs() < 1e-4);
     let dropped: usize = ds
         .scans
@@ -192,6 +197,16 @@ fn corrected_gzip_logs() {
     assert_eq!((time_s.len(), poses.len()), (7375, 7375));
 }
 
+/// CPU seconds (user + system, all threads) of this process so far, from /proc (Linux).
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    // Fields 14 and 15 of stat (utime, stime) are 12 and 13 after the ")"; 100 ticks/s.
+    (ticks(11) + ticks(12)) / 100.0
+}
+
 /// Parse times (not asserted; run with `--ignored --nocapture`).
 #[test]
 #[ignore]
@@ -206,8 +221,10 @@ fn bench_parse_times() {
         let t2 = std::time::Instant::now();
         let streamed = carmen::read_log(&path, true).unwrap();
         let t3 = std::time::Instant::now();
+        let cpu0 = cpu_s();
         let ds = dataset::load_carmen(&path).unwrap();
         let t4 = std::time::Instant::now();
+        println!("{name}: load_carmen used {:.2} CPU s", cpu_s() - cpu0);
         println!(
             "{name}: {:.1} MB; bunzip2 alone {:.3} s, parse alone {:.3} s ({} FLASER); read_log (bunzip2 on a 2nd thread + parse) {:.3} s ({} FLASER); load_carmen {:.3} s ({} scans)",
             bytes.len() as f64 / 1e6,

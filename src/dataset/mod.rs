@@ -148,6 +148,9 @@ pub struct Dataset2d {
     pub t_robot_lidar: Rigid2,
     /// ECE 276A only, when `Kinect{N}.npz` exists.
     pub kinect: Option<KinectFrames>,
+    /// What the loader decided or repaired, one line each, for logs and run reports (e.g.
+    /// `3702 time stamps repaired`, `no-return range 81.825 m (plateau of the log)`).
+    pub notes: Vec<String>,
 }
 
 /// Which CARMEN messages give the scans.
@@ -345,6 +348,21 @@ pub fn load_ece276a_with(root: &Path, index: u32, config: &DatasetConfig) -> Res
             ranges_m,
         })
         .collect();
+    let mut notes = vec![format!(
+        "{} scans, {} encoder and {} IMU readings; LiDAR {:.5} m ahead of the robot centre",
+        hokuyo.time_stamps.len(),
+        recording.encoders.time_stamps.len(),
+        recording.imu.time_stamps.len(),
+        config.ece276a_lidar_forward_m
+    )];
+    notes.push(match &recording.kinect {
+        Some(k) => format!(
+            "Kinect: {} disparity and {} RGB frame times",
+            k.disparity_time_stamps.len(),
+            k.rgb_time_stamps.len()
+        ),
+        None => "no Kinect file".to_string(),
+    });
     let kinect = recording.kinect.map(|k| KinectFrames {
         root: root.to_path_buf(),
         index,
@@ -362,6 +380,7 @@ pub fn load_ece276a_with(root: &Path, index: u32, config: &DatasetConfig) -> Res
         },
         t_robot_lidar: Rigid2::from_xy_yaw(config.ece276a_lidar_forward_m, 0.0, 0.0),
         kinect,
+        notes,
     })
 }
 
@@ -395,7 +414,24 @@ pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d
         ));
     }
     log.check_laser_time_order(path, kind)?;
-    let no_return_m = carmen_no_return_range(path, &log, lasers, config)?;
+    let (no_return_m, no_return_why) = carmen_no_return_range(path, &log, lasers, config)?;
+    let (t_robot_lidar, offset_why) = carmen_laser_offset(path, &log, lasers)?;
+    let notes = vec![
+        format!(
+            "{} scans ({:?}), {} ODOM, {} lines with unused tags, {} with unknown tags",
+            lasers.len(),
+            kind,
+            log.odom.len(),
+            log.skipped_lines,
+            log.unknown_lines
+        ),
+        format!("{} time stamps repaired", log.repaired_time_stamps),
+        format!("no-return range {no_return_m} m ({no_return_why})"),
+        format!(
+            "laser at {:?} (x m, y m, yaw rad) on the robot ({offset_why})",
+            t_robot_lidar.to_xy_yaw()
+        ),
+    ];
     let scans = lasers
         .iter()
         .map(|m| {
@@ -446,8 +482,9 @@ pub fn load_carmen_with(path: &Path, config: &DatasetConfig) -> Result<Dataset2d
         path: path.to_path_buf(),
         scans,
         odometry,
-        t_robot_lidar: carmen_laser_offset(path, &log, lasers)?,
+        t_robot_lidar,
         kinect: None,
+        notes,
     })
 }
 
@@ -461,14 +498,14 @@ fn carmen_no_return_range(
     log: &carmen::CarmenLog,
     lasers: &[carmen::LaserMessage],
     config: &DatasetConfig,
-) -> Result<f64> {
+) -> Result<(f64, &'static str)> {
     if let Some(r) = config.carmen_max_range_m {
         if !(r.is_finite() && r > 0.0) {
             return Err(Error::msg(format!(
                 "dataset config: carmen_max_range_m must be a positive number, got {r}"
             )));
         }
-        return Ok(r);
+        return Ok((r, "carmen_max_range_m"));
     }
     for name in [
         "robot_front_laser_max",
@@ -476,7 +513,7 @@ fn carmen_no_return_range(
         "laser_front_laser_max_range",
     ] {
         if let Some(r) = log.param_f64(path, name)?.filter(|r| *r > 0.0) {
-            return Ok(r);
+            return Ok((r, "PARAM"));
         }
     }
     let finite = || {
@@ -487,15 +524,15 @@ fn carmen_no_return_range(
     };
     let max = finite().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
     if max <= 0.0 {
-        return Ok(f64::INFINITY);
+        return Ok((f64::INFINITY, "no readings"));
     }
     let total = finite().count();
     let plateau = f64::from(max) - 0.005;
     let at_max = finite().filter(|&&r| f64::from(r) >= plateau).count();
     Ok(if at_max * 1000 >= total && at_max >= 10 {
-        plateau
+        (plateau, "plateau of the log's largest reading")
     } else {
-        f64::INFINITY
+        (f64::INFINITY, "none: the largest reading is no plateau")
     })
 }
 
@@ -506,7 +543,7 @@ fn carmen_laser_offset(
     path: &Path,
     log: &carmen::CarmenLog,
     lasers: &[carmen::LaserMessage],
-) -> Result<Rigid2> {
+) -> Result<(Rigid2, &'static str)> {
     if let Some(forward) = log.param_f64(path, "robot_frontlaser_offset")? {
         let side = log
             .param_f64(path, "robot_frontlaser_side_offset")?
@@ -514,7 +551,7 @@ fn carmen_laser_offset(
         let yaw = log
             .param_f64(path, "robot_frontlaser_angular_offset")?
             .unwrap_or(0.0);
-        return Ok(Rigid2::from_xy_yaw(forward, side, yaw));
+        return Ok((Rigid2::from_xy_yaw(forward, side, yaw), "PARAM"));
     }
     let mut parts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for m in lasers {
@@ -528,9 +565,8 @@ fn carmen_laser_offset(
         v.get(v.len() / 2).copied().unwrap_or(0.0)
     };
     let [mut x, mut y, mut yaw] = parts;
-    Ok(Rigid2::from_xy_yaw(
-        median(&mut x),
-        median(&mut y),
-        median(&mut yaw),
+    Ok((
+        Rigid2::from_xy_yaw(median(&mut x), median(&mut y), median(&mut yaw)),
+        "median laser pose relative to the robot pose",
     ))
 }
