@@ -14,11 +14,30 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
+    Kitti(gridslam::pipeline::kitti::KittiArgs),
+    /// Score results against ground truth.
+    Eval {
+        #[command(subcommand)]
+        which: EvalCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum EvalCommand {
+    /// The official KITTI odometry metric (t_rel %, r_rel deg/100 m) plus per-frame errors.
+    Kitti(gridslam::eval::kitti::EvalKittiArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {};
+    let result: gridslam::Result<()> = match cli.command {
+        Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(&args),
+        Command::Eval { which } => match which {
+            EvalCommand::Kitti(args) => gridslam::eval::kitti::run_eval_kitti(&args),
+        },
+    };
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(1);

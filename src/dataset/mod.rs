@@ -1,6 +1,7 @@
 //! Dataset readers: the ECE 276A course layout, CARMEN logs, KITTI sequences.
 
 pub mod ece276a;
+pub mod kitti;
 
 use std::path::PathBuf;
 

@@ -1,1 +1,3 @@
 //! eval stage.
+
+pub mod kitti;

@@ -1,5 +1,6 @@
 //! Maps: the log-odds occupancy grid with Bresenham ray tracing, and the texture map.
 
+pub mod bev;
 pub mod bresenham;
 pub mod occupancy;
 

@@ -4,8 +4,12 @@
 pub mod adaptive;
 pub mod icp;
 pub mod kabsch;
+pub mod motion;
 pub mod scan_to_map;
 pub mod voxel;
 
+pub use adaptive::AdaptiveThreshold;
 pub use icp::{IcpParams, IcpResult, KdTarget, RobustKernel, align};
+pub use motion::ConstantVelocity;
 pub use scan_to_map::{Registered, ScanToMap, ScanToMapParams};
+pub use voxel::{VoxelDownsampler, VoxelFilter, VoxelMap, voxel_downsample};

@@ -5,7 +5,7 @@
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
 use crate::matching::icp::{IcpParams, IcpResult, KdTarget, align};
-use crate::matching::voxel::{VoxelMap, voxel_downsample};
+use crate::matching::voxel::{VoxelDownsampler, VoxelMap};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`ScanToMap`]; defaults suit a 2D indoor laser (see the config for 3D ones).
@@ -38,6 +38,15 @@ pub struct ScanToMapParams {
     pub max_correction_m: f64,
     /// ... or turned more than this (rad) away from it.
     pub max_correction_rad: f64,
+    /// Scans join the map downsampled to this fraction of `map_voxel_m` (KISS-ICP: 0.5, so a
+    /// map voxel can hold several points; 1 = one point per map voxel per scan).
+    pub insert_voxel_fraction: f64,
+    /// Downsample the registration source from the map-insert points instead of the raw scan
+    /// (KISS-ICP's two-stage voxelisation: cheaper on 120k-point scans, same voxel size).
+    pub two_stage_downsampling: bool,
+    /// A point closer than this (m) to one already in its map voxel is not added; 0 = off
+    /// (KISS-ICP uses √(map_voxel_m² / max_points_per_voxel)).
+    pub map_min_point_spacing_m: f64,
     pub icp: IcpParams,
 }
 
@@ -57,6 +66,9 @@ impl Default for ScanToMapParams {
             min_inlier_fraction: 0.3,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,
+            insert_voxel_fraction: 1.0,
+            two_stage_downsampling: false,
+            map_min_point_spacing_m: 0.0,
             icp: IcpParams::default(),
         }
     }
@@ -79,13 +91,18 @@ pub struct ScanToMap<const D: usize> {
     target: Option<KdTarget<D>>,
     threshold: AdaptiveThreshold,
     last_keyframe: Option<Rigid<D>>,
+    /// Reused per scan so the loop does not allocate hash tables and point buffers.
+    downsampler: VoxelDownsampler<D>,
+    source_buffer: Vec<Point<D>>,
+    insert_buffer: Vec<Point<D>>,
 }
 
 impl<const D: usize> ScanToMap<D> {
     pub fn new(params: ScanToMapParams) -> Self {
         Self {
             params,
-            map: VoxelMap::new(params.map_voxel_m, params.max_points_per_voxel),
+            map: VoxelMap::new(params.map_voxel_m, params.max_points_per_voxel)
+                .with_min_point_spacing(params.map_min_point_spacing_m),
             target: None,
             threshold: AdaptiveThreshold::new(
                 params.initial_threshold_m,
@@ -94,13 +111,31 @@ impl<const D: usize> ScanToMap<D> {
                 params.min_threshold_m,
             ),
             last_keyframe: None,
+            downsampler: VoxelDownsampler::default(),
+            source_buffer: Vec::new(),
+            insert_buffer: Vec::new(),
         }
+    }
+
+    pub fn params(&self) -> &ScanToMapParams {
+        &self.params
     }
 
     /// Registers `scan_sensor` (points in the sensor frame) given the predicted
     /// `T_world_sensor`; returns the chosen pose and updates the map.
     pub fn register(&mut self, scan_sensor: &[Point<D>], predicted: &Rigid<D>) -> Registered<D> {
-        let source = voxel_downsample(scan_sensor, self.params.scan_voxel_m);
+        let mut source = std::mem::take(&mut self.source_buffer);
+        let mut insert = std::mem::take(&mut self.insert_buffer);
+        let insert_voxel_m = self.params.map_voxel_m * self.params.insert_voxel_fraction;
+        if self.params.two_stage_downsampling {
+            self.downsampler
+                .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
+            self.downsampler
+                .downsample_into(&insert, self.params.scan_voxel_m, &mut source);
+        } else {
+            self.downsampler
+                .downsample_into(scan_sensor, self.params.scan_voxel_m, &mut source);
+        }
         let registered = match &self.target {
             None => Registered {
                 pose: *predicted,
@@ -109,8 +144,21 @@ impl<const D: usize> ScanToMap<D> {
             },
             Some(target) => self.align_to_map(&source, target, predicted),
         };
-        self.maybe_add_keyframe(scan_sensor, &registered.pose);
+        if self.is_keyframe(&registered.pose) {
+            if !self.params.two_stage_downsampling {
+                self.downsampler
+                    .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
+            }
+            self.add_to_map(&insert, &registered.pose);
+        }
+        self.source_buffer = source;
+        self.insert_buffer = insert;
         registered
+    }
+
+    /// How many points the last registered scan had after downsampling (the ICP source).
+    pub fn last_source_len(&self) -> usize {
+        self.source_buffer.len()
     }
 
     fn align_to_map(
@@ -145,20 +193,20 @@ impl<const D: usize> ScanToMap<D> {
         self.threshold.update(&predicted.between(chosen));
     }
 
-    fn maybe_add_keyframe(&mut self, scan_sensor: &[Point<D>], pose: &Rigid<D>) {
-        let is_keyframe = match &self.last_keyframe {
+    fn is_keyframe(&self, pose: &Rigid<D>) -> bool {
+        match &self.last_keyframe {
             None => true,
             Some(last) => {
                 let moved = last.between(pose);
                 moved.translation.norm() >= self.params.keyframe_translation_m
                     || moved.rotation_angle() >= self.params.keyframe_rotation_rad
             }
-        };
-        if !is_keyframe {
-            return;
         }
-        let points_world =
-            pose.transform_points(&voxel_downsample(scan_sensor, self.params.map_voxel_m));
+    }
+
+    /// Adds the (already downsampled) scan at `pose`, prunes far voxels, rebuilds the target.
+    fn add_to_map(&mut self, insert_sensor: &[Point<D>], pose: &Rigid<D>) {
+        let points_world = pose.transform_points(insert_sensor);
         self.map.add_points(&points_world);
         self.map
             .remove_far(&pose.translation, self.params.local_map_radius_m);

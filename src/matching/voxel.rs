@@ -2,15 +2,67 @@
 //! recent scans (KISS-ICP's VoxelHashMap), both deterministic (fixed hasher, insertion order).
 
 use crate::geometry::Point;
-use std::collections::HashMap;
-use std::collections::hash_map::DefaultHasher;
-use std::hash::BuildHasherDefault;
+use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// Integer voxel coordinates.
 pub type VoxelKey<const D: usize> = [i64; D];
 
-/// A hasher with fixed keys, so iteration order depends only on the insertion sequence.
-type FixedState = BuildHasherDefault<DefaultHasher>;
+/// A fast hasher with a fixed seed for small integer keys (FxHash-style multiply-rotate, with
+/// a final avalanche so the low bits hashbrown uses for buckets see every input bit). Fixed
+/// keys mean iteration order depends only on the insertion sequence; nothing in this module
+/// lets that order reach an output anyway (points are returned in input / insertion order).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct VoxelHasher {
+    hash: u64,
+}
+
+impl VoxelHasher {
+    #[inline]
+    fn add(&mut self, word: u64) {
+        self.hash = (self.hash.rotate_left(5) ^ word).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for VoxelHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.add(u64::from_le_bytes(word));
+        }
+    }
+
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
+    }
+
+    #[inline]
+    fn write_i64(&mut self, v: i64) {
+        self.add(v as u64);
+    }
+
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.add(v as u64);
+    }
+
+    #[inline]
+    fn finish(&self) -> u64 {
+        // murmur3 fmix64.
+        let mut h = self.hash;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+}
+
+/// The fixed-seed hash state used by every voxel table.
+pub type FixedState = BuildHasherDefault<VoxelHasher>;
 
 pub fn voxel_key<const D: usize>(p: &Point<D>, voxel_m: f64) -> VoxelKey<D> {
     std::array::from_fn(|i| (p[i] / voxel_m).floor() as i64)
@@ -18,13 +70,71 @@ pub fn voxel_key<const D: usize>(p: &Point<D>, voxel_m: f64) -> VoxelKey<D> {
 
 /// Keeps the first point that falls in each voxel of size `voxel_m`, in input order.
 pub fn voxel_downsample<const D: usize>(points: &[Point<D>], voxel_m: f64) -> Vec<Point<D>> {
-    let mut seen: HashMap<VoxelKey<D>, (), FixedState> =
-        HashMap::with_capacity_and_hasher(points.len(), FixedState::default());
-    points
-        .iter()
-        .filter(|p| seen.insert(voxel_key(p, voxel_m), ()).is_none())
-        .copied()
-        .collect()
+    let mut out = Vec::new();
+    VoxelDownsampler::default().downsample_into(points, voxel_m, &mut out);
+    out
+}
+
+/// [`voxel_downsample`] with a reusable hash table, so a per-frame loop does not allocate
+/// (KITTI scans have ~120k points: a fresh table per frame is a multi-megabyte allocation).
+#[derive(Clone, Debug, Default)]
+pub struct VoxelDownsampler<const D: usize> {
+    seen: HashSet<VoxelKey<D>, FixedState>,
+}
+
+impl<const D: usize> VoxelDownsampler<D> {
+    /// Replaces `out` with the first point of each voxel of size `voxel_m`, in input order
+    /// (the same points as [`voxel_downsample`]).
+    pub fn downsample_into(&mut self, points: &[Point<D>], voxel_m: f64, out: &mut Vec<Point<D>>) {
+        self.seen.clear();
+        self.seen.reserve(points.len());
+        out.clear();
+        out.extend(
+            points
+                .iter()
+                .filter(|p| self.seen.insert(voxel_key(p, voxel_m))),
+        );
+    }
+}
+
+/// A growing point set holding at most one point per voxel (the first one inserted), in
+/// insertion order: a cheap global map for outputs (PLY, bird's-eye view) over long runs.
+#[derive(Clone, Debug)]
+pub struct VoxelFilter<const D: usize> {
+    pub voxel_m: f64,
+    seen: HashSet<VoxelKey<D>, FixedState>,
+    points: Vec<Point<D>>,
+}
+
+impl<const D: usize> VoxelFilter<D> {
+    pub fn new(voxel_m: f64) -> Self {
+        Self {
+            voxel_m,
+            seen: HashSet::default(),
+            points: Vec::new(),
+        }
+    }
+
+    /// Adds the points whose voxel is still empty.
+    pub fn add_points(&mut self, points: &[Point<D>]) {
+        for p in points {
+            if self.seen.insert(voxel_key(p, self.voxel_m)) {
+                self.points.push(*p);
+            }
+        }
+    }
+
+    pub fn points(&self) -> &[Point<D>] {
+        &self.points
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
 }
 
 /// A local map: at most `max_points_per_voxel` points per voxel, pruned to a radius around the
@@ -33,6 +143,9 @@ pub fn voxel_downsample<const D: usize>(points: &[Point<D>], voxel_m: f64) -> Ve
 pub struct VoxelMap<const D: usize> {
     pub voxel_m: f64,
     pub max_points_per_voxel: usize,
+    /// A point closer than this (m) to a point already in its voxel is not added (KISS-ICP ≥ 1.0
+    /// uses √(voxel² / max_points_per_voxel) so a voxel's points spread over it); 0 = off.
+    pub min_point_spacing_m: f64,
     voxels: HashMap<VoxelKey<D>, Vec<Point<D>>, FixedState>,
     /// Voxel keys in first-insertion order.
     order: Vec<VoxelKey<D>>,
@@ -43,24 +156,39 @@ impl<const D: usize> VoxelMap<D> {
         Self {
             voxel_m,
             max_points_per_voxel,
+            min_point_spacing_m: 0.0,
             voxels: HashMap::with_hasher(FixedState::default()),
             order: Vec::new(),
         }
+    }
+
+    /// The same map with [`VoxelMap::min_point_spacing_m`] set.
+    pub fn with_min_point_spacing(mut self, min_point_spacing_m: f64) -> Self {
+        self.min_point_spacing_m = min_point_spacing_m;
+        self
     }
 
     pub fn is_empty(&self) -> bool {
         self.voxels.is_empty()
     }
 
-    /// Adds world-frame points; a voxel already full ignores further points.
+    /// Number of points in the map.
+    pub fn len(&self) -> usize {
+        self.voxels.values().map(Vec::len).sum()
+    }
+
+    /// Adds world-frame points; a voxel already full ignores further points, and so does one
+    /// holding a point within `min_point_spacing_m`.
     pub fn add_points(&mut self, points_world: &[Point<D>]) {
+        let min_d2 = self.min_point_spacing_m * self.min_point_spacing_m;
         for p in points_world {
             let key = voxel_key(p, self.voxel_m);
             let cell = self.voxels.entry(key).or_insert_with(|| {
                 self.order.push(key);
                 Vec::with_capacity(1)
             });
-            if cell.len() < self.max_points_per_voxel {
+            let crowded = min_d2 > 0.0 && cell.iter().any(|q| (q - p).norm_squared() < min_d2);
+            if cell.len() < self.max_points_per_voxel && !crowded {
                 cell.push(*p);
             }
         }
@@ -112,5 +240,38 @@ mod tests {
         assert_eq!(map.points().len(), 3);
         map.remove_far(&Point::<3>::zeros(), 5.0);
         assert_eq!(map.points().len(), 2);
+    }
+
+    #[test]
+    fn min_spacing_rejects_close_points() {
+        let mut map = VoxelMap::<2>::new(1.0, 10).with_min_point_spacing(0.25);
+        // 0.1 m apart in one voxel: only x = 0.05, 0.35, 0.65, 0.95 survive a 0.25 m spacing.
+        let pts: Vec<Point<2>> = (0..10)
+            .map(|i| Point::<2>::new(0.05 + i as f64 * 0.1, 0.5))
+            .collect();
+        map.add_points(&pts);
+        let kept: Vec<f64> = map.points().iter().map(|p| p.x).collect();
+        assert_eq!(kept.len(), 4, "{kept:?}");
+        assert!((kept[1] - 0.35).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reusable_downsampler_matches_free_function() {
+        let pts: Vec<Point<3>> = (0..500)
+            .map(|i| {
+                let f = i as f64;
+                Point::<3>::new((f * 0.37).sin() * 3.0, (f * 0.11).cos() * 2.0, f * 0.01)
+            })
+            .collect();
+        let mut sampler = VoxelDownsampler::default();
+        let mut out = Vec::new();
+        for voxel in [0.3, 0.7, 0.3] {
+            sampler.downsample_into(&pts, voxel, &mut out);
+            assert_eq!(out, voxel_downsample(&pts, voxel));
+        }
+        let mut filter = VoxelFilter::new(0.7);
+        filter.add_points(&pts[..250]);
+        filter.add_points(&pts[250..]);
+        assert_eq!(filter.points(), &voxel_downsample(&pts, 0.7)[..]);
     }
 }

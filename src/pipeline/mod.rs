@@ -1,1 +1,3 @@
 //! pipeline stage.
+
+pub mod kitti;
