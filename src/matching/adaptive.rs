@@ -13,6 +13,8 @@ pub struct AdaptiveThreshold {
     pub max_range_m: f64,
     /// Lower bound on the returned gate (m).
     pub min_threshold_m: f64,
+    /// Upper bound on the returned gate (m); 0 = none.
+    pub max_threshold_m: f64,
     sum_squared_error: f64,
     samples: usize,
 }
@@ -29,9 +31,16 @@ impl AdaptiveThreshold {
             min_motion_m,
             max_range_m,
             min_threshold_m,
+            max_threshold_m: 0.0,
             sum_squared_error: 0.0,
             samples: 0,
         }
+    }
+
+    /// The same estimator with [`AdaptiveThreshold::max_threshold_m`] set.
+    pub fn with_max_threshold(mut self, max_threshold_m: f64) -> Self {
+        self.max_threshold_m = max_threshold_m;
+        self
     }
 
     /// Records how far the registration moved the prediction (`correction` = prediction⁻¹ · estimate).
@@ -50,11 +59,17 @@ impl AdaptiveThreshold {
         t.translation.norm() + 2.0 * self.max_range_m * (theta / 2.0).sin()
     }
 
-    /// The current gate: 3σ of the past prediction errors (m).
+    /// The current gate: 3σ of the past prediction errors (m), within the bounds.
     pub fn threshold_m(&self) -> f64 {
-        if self.samples < 1 {
-            return self.initial_threshold_m;
+        let gate = if self.samples < 1 {
+            self.initial_threshold_m
+        } else {
+            (3.0 * (self.sum_squared_error / self.samples as f64).sqrt()).max(self.min_threshold_m)
+        };
+        if self.max_threshold_m > 0.0 {
+            gate.min(self.max_threshold_m)
+        } else {
+            gate
         }
-        (3.0 * (self.sum_squared_error / self.samples as f64).sqrt()).max(self.min_threshold_m)
     }
 }

@@ -10,6 +10,30 @@ use crate::matching::kabsch::KabschSums;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
+/// A point set answering nearest-neighbour queries: the target (map) side of ICP.
+pub trait NearestNeighbours<const D: usize> {
+    /// The nearest target point to `query` and the squared distance to it (m²), if any.
+    fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)>;
+
+    /// [`NearestNeighbours::nearest`] plus a lower bound (m²) on the squared distance from
+    /// `query` to every *other* target point: the exact second-nearest distance where the
+    /// structure can give it (∞ if there is none). The default gives no margin (the nearest
+    /// distance itself), which turns correspondence reuse off for that structure.
+    fn nearest_with_margin(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
+        self.nearest(query).map(|(p, d2)| (p, d2, d2))
+    }
+}
+
+impl<const D: usize> NearestNeighbours<D> for KdTarget<D> {
+    fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
+        KdTarget::nearest(self, query)
+    }
+
+    fn nearest_with_margin(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
+        KdTarget::nearest_two(self, query)
+    }
+}
+
 /// A fixed point set with a kd-tree over it: the "target" (map) side of ICP.
 pub struct KdTarget<const D: usize> {
     points: Vec<Point<D>>,
@@ -43,6 +67,17 @@ impl<const D: usize> KdTarget<D> {
         let q: [f64; D] = (*query).into();
         let nn = self.tree.nearest_one::<SquaredEuclidean>(&q);
         Some((&self.points[nn.item as usize], nn.distance))
+    }
+
+    /// The nearest target point, the squared distance to it and the squared distance to the
+    /// second-nearest one (∞ with a single point), m².
+    pub fn nearest_two(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
+        let q: [f64; D] = (*query).into();
+        let two = std::num::NonZero::new(2).expect("2 is not zero");
+        let nn = self.tree.nearest_n::<SquaredEuclidean>(&q, two);
+        let first = nn.first()?;
+        let second = nn.get(1).map_or(f64::INFINITY, |n| n.distance);
+        Some((&self.points[first.item as usize], first.distance, second))
     }
 }
 
@@ -98,6 +133,18 @@ pub struct IcpParams {
     pub convergence_translation_m: f64,
     /// ... and turns less than this (rad).
     pub convergence_rotation_rad: f64,
+    /// Source points per chunk for a parallel correspondence search; 0 = one sequential pass.
+    /// Chunk sums are merged in chunk order, so a result depends on this value but never on
+    /// the number of threads.
+    pub parallel_chunk_points: usize,
+    /// Threads for the parallel search (0 = all available); used only with
+    /// `parallel_chunk_points > 0`.
+    pub threads: usize,
+    /// Skip the nearest-neighbour search for a source point that provably keeps its nearest
+    /// target point: it moved less than half the gap between its nearest and second-nearest
+    /// target distances since its last search. Same correspondences, far fewer searches once
+    /// the updates get small (needs a target with [`NearestNeighbours::nearest_with_margin`]).
+    pub reuse_correspondences: bool,
 }
 
 impl Default for IcpParams {
@@ -109,6 +156,9 @@ impl Default for IcpParams {
             kernel_scale_fraction: 1.0 / 3.0,
             convergence_translation_m: 1e-4,
             convergence_rotation_rad: 1e-4,
+            parallel_chunk_points: 0,
+            threads: 0,
+            reuse_correspondences: false,
         }
     }
 }
@@ -128,30 +178,87 @@ pub struct IcpResult<const D: usize> {
     pub inlier_rmse_m: f64,
 }
 
+/// What is remembered of a source point's last nearest-neighbour search.
+#[derive(Clone, Copy, Debug)]
+struct CachedMatch<const D: usize> {
+    /// Where the (transformed) source point was searched from.
+    searched_at: Point<D>,
+    /// The nearest target point found.
+    nearest: Point<D>,
+    /// Second-nearest minus nearest distance at `searched_at` (m); negative = nothing cached.
+    gap_m: f64,
+}
+
+impl<const D: usize> CachedMatch<D> {
+    const NONE: Self = Self {
+        searched_at: Point::<D>::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])),
+        nearest: Point::<D>::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])),
+        gap_m: -1.0,
+    };
+}
+
+/// The correspondence of `p`: a plain search without a cache entry, else the cached nearest
+/// point when it provably still is the nearest (for any other target point q,
+/// |p − q| ≥ |s − q| − |p − s| ≥ d₂ − |p − s| > d₁ + |p − s| ≥ |p − nearest|, s = searched_at),
+/// else a fresh search that refills the entry. Returns the target point and the squared
+/// distance (m²).
+fn correspondence<const D: usize, T: NearestNeighbours<D> + ?Sized>(
+    target: &T,
+    p: &Point<D>,
+    cache: Option<&mut CachedMatch<D>>,
+) -> Option<(Point<D>, f64)> {
+    let Some(entry) = cache else {
+        return target.nearest(p).map(|(q, d2)| (*q, d2));
+    };
+    if entry.gap_m > 0.0 && 2.0 * (p - entry.searched_at).norm() < entry.gap_m {
+        return Some((entry.nearest, (p - entry.nearest).norm_squared()));
+    }
+    let Some((q, d2, d2_other)) = target.nearest_with_margin(p) else {
+        *entry = CachedMatch::NONE;
+        return None;
+    };
+    *entry = CachedMatch {
+        searched_at: *p,
+        nearest: *q,
+        gap_m: d2_other.sqrt() - d2.sqrt(),
+    };
+    // Recomputed here so a cached and a fresh match give bit-identical distances.
+    Some((*q, (p - q).norm_squared()))
+}
+
 /// Aligns `source` to `target`, starting at `initial` (maps source coordinates into the
 /// target frame).
-pub fn align<const D: usize>(
+pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
     source: &[Point<D>],
-    target: &KdTarget<D>,
+    target: &T,
     initial: &Rigid<D>,
     params: &IcpParams,
 ) -> IcpResult<D> {
     let max_d2 = params.max_correspondence_m * params.max_correspondence_m;
     let kernel_scale = params.max_correspondence_m * params.kernel_scale_fraction;
+    let mut cache: Vec<CachedMatch<D>> = if params.reuse_correspondences {
+        vec![CachedMatch::NONE; source.len()]
+    } else {
+        Vec::new()
+    };
     let mut transform = *initial;
     let mut iterations = 0;
     let mut converged = false;
     while iterations < params.max_iterations {
         iterations += 1;
-        let mut sums = KabschSums::<D>::default();
-        for s in source {
-            let p = transform.transform_point(s);
-            if let Some((t, d2)) = target.nearest(&p)
-                && d2 <= max_d2
-            {
-                sums.add(&p, t, params.kernel.weight(d2.sqrt(), kernel_scale));
+        let sums = for_chunks(source, &mut cache, params, KabschSums::<D>::merge, |chunk, cache| {
+            let mut sums = KabschSums::<D>::default();
+            let mut cache = cache.iter_mut();
+            for s in chunk {
+                let p = transform.transform_point(s);
+                if let Some((t, d2)) = correspondence(target, &p, cache.next())
+                    && d2 <= max_d2
+                {
+                    sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+                }
             }
-        }
+            sums
+        });
         // Kabsch needs at least D pairs to fix a rotation.
         let Some(update) = sums.solve().filter(|_| sums.total_weight() > 0.0) else {
             break;
@@ -164,7 +271,29 @@ pub fn align<const D: usize>(
             break;
         }
     }
-    let (inliers, sse) = fit_statistics(source, target, &transform, max_d2);
+    let (inliers, sse) = for_chunks(
+        source,
+        &mut cache,
+        params,
+        |a: &mut (usize, f64), b: &(usize, f64)| {
+            a.0 += b.0;
+            a.1 += b.1;
+        },
+        |chunk, cache| {
+            let (mut inliers, mut sse) = (0, 0.0);
+            let mut cache = cache.iter_mut();
+            for s in chunk {
+                let p = transform.transform_point(s);
+                if let Some((_, d2)) = correspondence(target, &p, cache.next())
+                    && d2 <= max_d2
+                {
+                    inliers += 1;
+                    sse += d2;
+                }
+            }
+            (inliers, sse)
+        },
+    );
     IcpResult {
         transform: transform.renormalized(),
         iterations,
@@ -183,11 +312,78 @@ pub fn align<const D: usize>(
     }
 }
 
+/// Runs `work` over `source` and its per-point `state` (empty, or one entry per point) — in one
+/// piece, or (with `params.parallel_chunk_points > 0`) over fixed-size chunks spread on scoped
+/// threads — and folds the chunk results with `merge` in chunk order, so the result does not
+/// depend on the thread count.
+fn for_chunks<const D: usize, S: Send, R: Send>(
+    source: &[Point<D>],
+    state: &mut [S],
+    params: &IcpParams,
+    merge: impl Fn(&mut R, &R),
+    work: impl Fn(&[Point<D>], &mut [S]) -> R + Sync,
+) -> R {
+    let chunk_points = params.parallel_chunk_points;
+    if chunk_points == 0 || source.len() <= chunk_points {
+        return work(source, state);
+    }
+    let source_chunks = source.chunks(chunk_points);
+    let n_chunks = source_chunks.len();
+    let state_chunks: Vec<&mut [S]> = if state.is_empty() {
+        (0..n_chunks).map(|_| &mut [][..]).collect()
+    } else {
+        state.chunks_mut(chunk_points).collect()
+    };
+    let threads = match params.threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, n_chunks);
+    // Thread k takes the chunks k, k + threads, ...; the calling thread does k = 0.
+    let mut shares: Vec<Vec<(usize, &[Point<D>], &mut [S])>> =
+        (0..threads).map(|_| Vec::new()).collect();
+    for (i, (points, state)) in source_chunks.zip(state_chunks).enumerate() {
+        shares[i % threads].push((i, points, state));
+    }
+    let work = &work;
+    let run = move |share: Vec<(usize, &[Point<D>], &mut [S])>| -> Vec<(usize, R)> {
+        share
+            .into_iter()
+            .map(|(i, points, state)| (i, work(points, state)))
+            .collect()
+    };
+    let mut results: Vec<Option<R>> = (0..n_chunks).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let mut shares = shares.into_iter();
+        let own = shares.next().unwrap_or_default();
+        let handles: Vec<_> = shares.map(|share| scope.spawn(move || run(share))).collect();
+        for (i, r) in run(own) {
+            results[i] = Some(r);
+        }
+        for handle in handles {
+            let share = handle
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            for (i, r) in share {
+                results[i] = Some(r);
+            }
+        }
+    });
+    let mut results = results
+        .into_iter()
+        .map(|r| r.expect("every chunk is computed"));
+    let mut total = results.next().expect("at least one chunk");
+    for r in results {
+        merge(&mut total, &r);
+    }
+    total
+}
+
 /// Number of source points within `max_d2` (m²) of the target after `transform`, and the sum
 /// of their squared distances.
-pub fn fit_statistics<const D: usize>(
+pub fn fit_statistics<const D: usize, T: NearestNeighbours<D> + ?Sized>(
     source: &[Point<D>],
-    target: &KdTarget<D>,
+    target: &T,
     transform: &Rigid<D>,
     max_d2: f64,
 ) -> (usize, f64) {
@@ -254,5 +450,50 @@ mod tests {
             res.transform
         );
         assert!((res.transform.yaw() - truth.yaw()).abs() < 2e-3);
+    }
+
+    #[test]
+    fn parallel_result_does_not_depend_on_thread_count() {
+        let target = KdTarget::new(scattered_points());
+        let truth = Rigid2::from_xy_yaw(0.12, -0.07, 0.05);
+        let source = truth.inverse().transform_points(target.points());
+        let run = |threads| {
+            let params = IcpParams {
+                parallel_chunk_points: 37,
+                threads,
+                ..IcpParams::default()
+            };
+            align(&source, &target, &Rigid2::identity(), &params)
+        };
+        let one = run(1);
+        for threads in [2, 3, 16] {
+            let many = run(threads);
+            assert_eq!(one.transform, many.transform);
+            assert_eq!((one.iterations, one.inliers), (many.iterations, many.inliers));
+        }
+        assert!((one.transform.translation - truth.translation).norm() < 1e-6);
+    }
+
+    #[test]
+    fn reused_correspondences_give_the_same_alignment() {
+        let target = KdTarget::new(scattered_points());
+        let truth = Rigid2::from_xy_yaw(0.2, 0.1, -0.06);
+        let mut source = truth.inverse().transform_points(target.points());
+        // Perturb so the residuals are not all zero and correspondences stay non-trivial.
+        for (i, p) in source.iter_mut().enumerate() {
+            p.x += 0.01 * ((i as f64) * 1.3).sin();
+        }
+        let plain = IcpParams::default();
+        let reuse = IcpParams {
+            reuse_correspondences: true,
+            parallel_chunk_points: 64,
+            threads: 2,
+            ..plain
+        };
+        let a = align(&source, &target, &Rigid2::identity(), &plain);
+        let b = align(&source, &target, &Rigid2::identity(), &reuse);
+        assert_eq!((a.iterations, a.inliers), (b.iterations, b.inliers));
+        assert!((a.transform.translation - b.transform.translation).norm() < 1e-12);
+        assert!((a.transform.yaw() - b.transform.yaw()).abs() < 1e-12);
     }
 }

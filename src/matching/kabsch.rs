@@ -51,6 +51,14 @@ impl<const D: usize> KabschSums<D> {
         self.sum_source_target_t += (source * weight) * target.transpose();
     }
 
+    /// Adds the pairs accumulated in `other` (for sums built in parallel over chunks).
+    pub fn merge(&mut self, other: &Self) {
+        self.weight += other.weight;
+        self.sum_source += other.sum_source;
+        self.sum_target += other.sum_target;
+        self.sum_source_target_t += other.sum_source_target_t;
+    }
+
     pub fn total_weight(&self) -> f64 {
         self.weight
     }

@@ -9,7 +9,7 @@ pub mod scan_to_map;
 pub mod voxel;
 
 pub use adaptive::AdaptiveThreshold;
-pub use icp::{IcpParams, IcpResult, KdTarget, RobustKernel, align};
+pub use icp::{IcpParams, IcpResult, KdTarget, NearestNeighbours, RobustKernel, align};
 pub use motion::ConstantVelocity;
 pub use scan_to_map::{Registered, ScanToMap, ScanToMapParams};
-pub use voxel::{VoxelDownsampler, VoxelFilter, VoxelMap, voxel_downsample};
+pub use voxel::{NeighbourSearch, VoxelDownsampler, VoxelFilter, VoxelMap, voxel_downsample};

@@ -4,8 +4,8 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
-use crate::matching::icp::{IcpParams, IcpResult, KdTarget, align};
-use crate::matching::voxel::{VoxelDownsampler, VoxelMap};
+use crate::matching::icp::{IcpParams, IcpResult, KdTarget, NearestNeighbours, align};
+use crate::matching::voxel::{NeighbourSearch, VoxelDownsampler, VoxelMap};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`ScanToMap`]; defaults suit a 2D indoor laser (see the config for 3D ones).
@@ -28,6 +28,8 @@ pub struct ScanToMapParams {
     pub initial_threshold_m: f64,
     /// Smallest gate the adaptive threshold may return (m).
     pub min_threshold_m: f64,
+    /// Largest gate the adaptive threshold may return (m); 0 = no bound.
+    pub max_threshold_m: f64,
     /// Prediction errors below this (m) do not feed the adaptive threshold.
     pub min_motion_m: f64,
     /// Sensor range (m) used to weigh rotation errors in the adaptive threshold.
@@ -47,6 +49,8 @@ pub struct ScanToMapParams {
     /// A point closer than this (m) to one already in its map voxel is not added; 0 = off
     /// (KISS-ICP uses √(map_voxel_m² / max_points_per_voxel)).
     pub map_min_point_spacing_m: f64,
+    /// How correspondences are found in the map.
+    pub neighbour_search: NeighbourSearch,
     pub icp: IcpParams,
 }
 
@@ -61,6 +65,7 @@ impl Default for ScanToMapParams {
             keyframe_rotation_rad: 0.05,
             initial_threshold_m: 0.5,
             min_threshold_m: 0.1,
+            max_threshold_m: 0.0,
             min_motion_m: 0.01,
             max_range_m: 20.0,
             min_inlier_fraction: 0.3,
@@ -69,6 +74,7 @@ impl Default for ScanToMapParams {
             insert_voxel_fraction: 1.0,
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
+            neighbour_search: NeighbourSearch::KdTree,
             icp: IcpParams::default(),
         }
     }
@@ -109,7 +115,8 @@ impl<const D: usize> ScanToMap<D> {
                 params.min_motion_m,
                 params.max_range_m,
                 params.min_threshold_m,
-            ),
+            )
+            .with_max_threshold(params.max_threshold_m),
             last_keyframe: None,
             downsampler: VoxelDownsampler::default(),
             source_buffer: Vec::new(),
@@ -136,13 +143,19 @@ impl<const D: usize> ScanToMap<D> {
             self.downsampler
                 .downsample_into(scan_sensor, self.params.scan_voxel_m, &mut source);
         }
-        let registered = match &self.target {
-            None => Registered {
-                pose: *predicted,
-                icp: None,
-                fallback: false,
-            },
-            Some(target) => self.align_to_map(&source, target, predicted),
+        let first_scan = Registered {
+            pose: *predicted,
+            icp: None,
+            fallback: false,
+        };
+        let registered = match (self.params.neighbour_search, &self.target) {
+            (NeighbourSearch::KdTree, Some(target)) => {
+                self.align_to_map(&source, target, predicted)
+            }
+            (NeighbourSearch::VoxelNeighbourhood, _) if !self.map.is_empty() => {
+                self.align_to_map(&source, &self.map, predicted)
+            }
+            _ => first_scan,
         };
         if self.is_keyframe(&registered.pose) {
             if !self.params.two_stage_downsampling {
@@ -161,10 +174,10 @@ impl<const D: usize> ScanToMap<D> {
         self.source_buffer.len()
     }
 
-    fn align_to_map(
+    fn align_to_map<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
-        target: &KdTarget<D>,
+        target: &T,
         predicted: &Rigid<D>,
     ) -> Registered<D> {
         let icp_params = IcpParams {
@@ -210,7 +223,9 @@ impl<const D: usize> ScanToMap<D> {
         self.map.add_points(&points_world);
         self.map
             .remove_far(&pose.translation, self.params.local_map_radius_m);
-        self.target = Some(KdTarget::new(self.map.points()));
+        if self.params.neighbour_search == NeighbourSearch::KdTree {
+            self.target = Some(KdTarget::new(self.map.points()));
+        }
         self.last_keyframe = Some(*pose);
     }
 

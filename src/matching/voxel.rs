@@ -2,6 +2,8 @@
 //! recent scans (KISS-ICP's VoxelHashMap), both deterministic (fixed hasher, insertion order).
 
 use crate::geometry::Point;
+use crate::matching::icp::NearestNeighbours;
+use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -86,8 +88,9 @@ impl<const D: usize> VoxelDownsampler<D> {
     /// Replaces `out` with the first point of each voxel of size `voxel_m`, in input order
     /// (the same points as [`voxel_downsample`]).
     pub fn downsample_into(&mut self, points: &[Point<D>], voxel_m: f64, out: &mut Vec<Point<D>>) {
+        // No reserve for `points.len()`: the table only needs one slot per occupied voxel,
+        // and a table sized for every point (3 MB for a KITTI scan) misses the cache.
         self.seen.clear();
-        self.seen.reserve(points.len());
         out.clear();
         out.extend(
             points
@@ -207,6 +210,32 @@ impl<const D: usize> VoxelMap<D> {
         });
     }
 
+    /// The nearest map point to `query` among the 3^D voxels around the query's voxel, and the
+    /// squared distance (m²): KISS-ICP's data association. Exact for neighbours closer than
+    /// one voxel; farther ones may be missed, which also caps the correspondence distance.
+    pub fn nearest_in_neighbourhood(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
+        let center = voxel_key(query, self.voxel_m);
+        let mut best: Option<(&Point<D>, f64)> = None;
+        for code in 0..3usize.pow(D as u32) {
+            let mut digits = code;
+            let key: VoxelKey<D> = std::array::from_fn(|i| {
+                let offset = (digits % 3) as i64 - 1;
+                digits /= 3;
+                center[i] + offset
+            });
+            let Some(cell) = self.voxels.get(&key) else {
+                continue;
+            };
+            for p in cell {
+                let d2 = (p - query).norm_squared();
+                if best.is_none_or(|(_, b)| d2 < b) {
+                    best = Some((p, d2));
+                }
+            }
+        }
+        best
+    }
+
     /// All map points, in a reproducible order.
     pub fn points(&self) -> Vec<Point<D>> {
         self.order
@@ -214,6 +243,24 @@ impl<const D: usize> VoxelMap<D> {
             .flat_map(|k| self.voxels[k].iter().copied())
             .collect()
     }
+}
+
+impl<const D: usize> NearestNeighbours<D> for VoxelMap<D> {
+    fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
+        self.nearest_in_neighbourhood(query)
+    }
+}
+
+/// How ICP finds correspondences in a local map.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NeighbourSearch {
+    /// Exact nearest neighbour in a kd-tree rebuilt whenever the map changes.
+    #[default]
+    KdTree,
+    /// Nearest point in the 3^D voxels around the query (KISS-ICP): no rebuild, and nothing
+    /// farther than about one voxel is matched.
+    VoxelNeighbourhood,
 }
 
 #[cfg(test)]
@@ -240,6 +287,24 @@ mod tests {
         assert_eq!(map.points().len(), 3);
         map.remove_far(&Point::<3>::zeros(), 5.0);
         assert_eq!(map.points().len(), 2);
+    }
+
+    #[test]
+    fn neighbourhood_search_finds_the_nearest_within_a_voxel() {
+        let mut map = VoxelMap::<3>::new(1.0, 5);
+        let pts = [
+            Point::<3>::new(0.9, 0.5, 0.5),
+            Point::<3>::new(1.2, 0.5, 0.5),
+            Point::<3>::new(3.5, 0.5, 0.5),
+        ];
+        map.add_points(&pts);
+        let (p, d2) = map.nearest_in_neighbourhood(&Point::<3>::new(1.1, 0.5, 0.5)).unwrap();
+        assert_eq!(*p, pts[1]);
+        assert!((d2 - 0.01).abs() < 1e-12);
+        // From voxel 0 the point in voxel 3 is two voxels away: not searched.
+        let (p, _) = map.nearest_in_neighbourhood(&Point::<3>::new(0.2, 0.5, 0.5)).unwrap();
+        assert_eq!(*p, pts[0]);
+        assert!(map.nearest_in_neighbourhood(&Point::<3>::new(-5.0, 0.0, 0.0)).is_none());
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::eval::kitti::{FrameError, OdometryMetric, RunErrors, frame_errors, od
 use crate::geometry::{Point, Rigid3};
 use crate::maps::bev::{BevParams, render_bev};
 use crate::matching::{
-    ConstantVelocity, IcpParams, RobustKernel, ScanToMap, ScanToMapParams, VoxelDownsampler,
+    ConstantVelocity, IcpParams, NeighbourSearch, RobustKernel, ScanToMap, ScanToMapParams, VoxelDownsampler,
     VoxelFilter,
 };
 use crate::outputs::atomic::{OutputDir, write_json};
@@ -68,6 +68,7 @@ impl Default for KittiConfig {
                 map_min_point_spacing_m: (map_voxel_m * map_voxel_m
                     / max_points_per_voxel as f64)
                     .sqrt(),
+                neighbour_search: NeighbourSearch::KdTree,
                 local_map_radius_m: max_range_m,
                 // Every scan joins the map.
                 keyframe_translation_m: 0.0,
@@ -75,6 +76,7 @@ impl Default for KittiConfig {
                 // Our gate is 3σ: KISS-ICP's initial σ = 2 m.
                 initial_threshold_m: 3.0 * 2.0,
                 min_threshold_m: 0.0,
+                max_threshold_m: 1.5,
                 min_motion_m: 0.1,
                 max_range_m,
                 // Only absurd results fall back to the prediction.
@@ -88,6 +90,11 @@ impl Default for KittiConfig {
                     kernel_scale_fraction: 1.0 / 3.0,
                     convergence_translation_m: 1e-4,
                     convergence_rotation_rad: 1e-4,
+                    // Deterministic 2-core search: 512-point chunks merged in order.
+                    parallel_chunk_points: 512,
+                    threads: 0,
+                    // Exact: a search is skipped only when its answer cannot have changed.
+                    reuse_correspondences: true,
                 },
             },
             output_map_voxel_m: 0.5,
@@ -519,12 +526,32 @@ pub struct KittiArgs {
     pub config: Option<PathBuf>,
 }
 
-fn load_config(path: Option<&Path>) -> Result<KittiConfig> {
+/// Reads a TOML config layered over [`KittiConfig::default`]: keys left out of a table keep the
+/// KITTI defaults (not the 2D defaults of the nested `registration` struct).
+pub fn load_config(path: Option<&Path>) -> Result<KittiConfig> {
     let Some(path) = path else {
         return Ok(KittiConfig::default());
     };
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
-    toml::from_str(&text).map_err(|e| Error::file(path, e))
+    let overrides: toml::Table = toml::from_str(&text).map_err(|e| Error::file(path, e))?;
+    let mut merged = toml::Table::try_from(KittiConfig::default())
+        .map_err(|e| Error::msg(format!("KITTI default config: {e}")))?;
+    merge_tables(&mut merged, overrides);
+    toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e| Error::file(path, e))
+}
+
+/// Recursively replaces the values of `base` with those of `overrides`.
+fn merge_tables(base: &mut toml::Table, overrides: toml::Table) {
+    for (key, value) in overrides {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
 }
 
 pub fn run_kitti(args: &KittiArgs) -> Result<()> {
