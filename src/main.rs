@@ -19,9 +19,11 @@ enum Command {
     Run(gridslam::pipeline::run2d::RunArgs),
     /// Print the default configuration (TOML, documented).
     Config,
+    /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
+    Kitti(gridslam::pipeline::kitti::KittiArgs),
     /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
     Icp(gridslam::pipeline::icp_warmup::IcpArgs),
-    /// Score a run: relations metric, ATE/RPE, map IoU.
+    /// Score a run: relations metric, ATE/RPE, map IoU, KITTI metric.
     Eval(gridslam::eval::EvalArgs),
 }
 
@@ -30,6 +32,7 @@ fn main() {
     let result: gridslam::Result<()> = match &cli.command {
         Command::Run(args) => gridslam::pipeline::run2d::run(args),
         Command::Config => gridslam::config::run_config(),
+        Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(args),
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
         Command::Eval(args) => gridslam::eval::run_eval(args),
     };

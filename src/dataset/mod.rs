@@ -8,6 +8,7 @@
 pub mod carmen;
 pub mod clouds;
 pub mod ece276a;
+pub mod kitti;
 pub mod npz;
 
 use crate::error::{Error, Result};

@@ -1,4 +1,5 @@
 //! Pipelines: each wires the stages for one CLI command and does nothing else.
 
 pub mod icp_warmup;
+pub mod kitti;
 pub mod run2d;
