@@ -35,9 +35,9 @@ pub fn list_scans(seq_dir: &Path) -> Result<Vec<ScanFile>> {
             continue;
         }
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-        let frame = stem.parse::<usize>().map_err(|_| {
-            Error::file(&path, "scan file name is not a frame number (NNNNNN.bin)")
-        })?;
+        let frame = stem
+            .parse::<usize>()
+            .map_err(|_| Error::file(&path, "scan file name is not a frame number (NNNNNN.bin)"))?;
         scans.push(ScanFile { frame, path });
     }
     if scans.is_empty() {
@@ -227,8 +227,8 @@ pub fn read_poses(path: &Path) -> Result<Vec<Rigid3>> {
             continue;
         }
         let values: Vec<&str> = line.split_whitespace().collect();
-        let pose =
-            parse_3x4(&values).map_err(|msg| Error::file(path, format!("line {}: {msg}", i + 1)))?;
+        let pose = parse_3x4(&values)
+            .map_err(|msg| Error::file(path, format!("line {}: {msg}", i + 1)))?;
         poses.push(pose);
     }
     if poses.is_empty() {
@@ -328,7 +328,10 @@ mod tests {
 
     #[test]
     fn vertical_correction_raises_elevation_and_keeps_range() {
-        let mut pts = vec![Point::<3>::new(20.0, -5.0, -1.7), Point::<3>::new(0.0, 0.0, 2.0)];
+        let mut pts = vec![
+            Point::<3>::new(20.0, -5.0, -1.7),
+            Point::<3>::new(0.0, 0.0, 2.0),
+        ];
         let before = pts.clone();
         let offset = KITTI_VERTICAL_ANGLE_OFFSET_DEG.to_radians();
         correct_vertical_angle(&mut pts, offset);

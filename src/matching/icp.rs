@@ -246,19 +246,25 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
     let mut converged = false;
     while iterations < params.max_iterations {
         iterations += 1;
-        let sums = for_chunks(source, &mut cache, params, KabschSums::<D>::merge, |chunk, cache| {
-            let mut sums = KabschSums::<D>::default();
-            let mut cache = cache.iter_mut();
-            for s in chunk {
-                let p = transform.transform_point(s);
-                if let Some((t, d2)) = correspondence(target, &p, cache.next())
-                    && d2 <= max_d2
-                {
-                    sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+        let sums = for_chunks(
+            source,
+            &mut cache,
+            params,
+            KabschSums::<D>::merge,
+            |chunk, cache| {
+                let mut sums = KabschSums::<D>::default();
+                let mut cache = cache.iter_mut();
+                for s in chunk {
+                    let p = transform.transform_point(s);
+                    if let Some((t, d2)) = correspondence(target, &p, cache.next())
+                        && d2 <= max_d2
+                    {
+                        sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+                    }
                 }
-            }
-            sums
-        });
+                sums
+            },
+        );
         // Kabsch needs at least D pairs to fix a rotation.
         let Some(update) = sums.solve().filter(|_| sums.total_weight() > 0.0) else {
             break;
@@ -356,7 +362,9 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
     std::thread::scope(|scope| {
         let mut shares = shares.into_iter();
         let own = shares.next().unwrap_or_default();
-        let handles: Vec<_> = shares.map(|share| scope.spawn(move || run(share))).collect();
+        let handles: Vec<_> = shares
+            .map(|share| scope.spawn(move || run(share)))
+            .collect();
         for (i, r) in run(own) {
             results[i] = Some(r);
         }
@@ -469,7 +477,10 @@ mod tests {
         for threads in [2, 3, 16] {
             let many = run(threads);
             assert_eq!(one.transform, many.transform);
-            assert_eq!((one.iterations, one.inliers), (many.iterations, many.inliers));
+            assert_eq!(
+                (one.iterations, one.inliers),
+                (many.iterations, many.inliers)
+            );
         }
         assert!((one.transform.translation - truth.translation).norm() < 1e-6);
     }

@@ -24,6 +24,23 @@ pub struct ScanToMapParams {
     pub keyframe_translation_m: f64,
     /// ... or turned this much (rad).
     pub keyframe_rotation_rad: f64,
+    /// The kd-tree over the whole local map is rebuilt every this many keyframes; keyframes in
+    /// between go to a small kd-tree of recent points searched alongside it (1 = rebuild at
+    /// every keyframe). Rebuilding a large map at every keyframe dominates the 2D run time.
+    pub full_rebuild_keyframes: usize,
+    /// After the adaptive-gate ICP, refine once more with the gate capped at this (m), so
+    /// the final fit uses only close pairs (0 = off). The wide first stage captures large
+    /// prediction errors; the narrow one removes the pull of far, wrong pairs.
+    pub refine_threshold_m: f64,
+    /// When the fit keeps fewer inliers than this fraction, the seed is doubted and ICP is
+    /// retried from seeds turned by ±k·`retry_yaw_step_rad` (k = 1..=`retry_yaw_steps`) about
+    /// the vertical axis; the fit with the most inliers wins (0 = never retry). Fast turns make
+    /// odometry yaw unreliable by several degrees, which a single seed cannot recover from.
+    pub retry_inlier_fraction: f64,
+    /// Yaw step (rad) between retry seeds.
+    pub retry_yaw_step_rad: f64,
+    /// Retry seeds on each side of the prediction.
+    pub retry_yaw_steps: usize,
     /// Correspondence gate (m) before the adaptive threshold has data.
     pub initial_threshold_m: f64,
     /// Smallest gate the adaptive threshold may return (m).
@@ -59,11 +76,16 @@ impl Default for ScanToMapParams {
     fn default() -> Self {
         Self {
             map_voxel_m: 0.05,
-            scan_voxel_m: 0.05,
-            max_points_per_voxel: 2,
-            local_map_radius_m: 20.0,
+            scan_voxel_m: 0.1,
+            max_points_per_voxel: 1,
+            local_map_radius_m: 50.0,
             keyframe_translation_m: 0.1,
             keyframe_rotation_rad: 0.05,
+            full_rebuild_keyframes: 10,
+            refine_threshold_m: 0.1,
+            retry_inlier_fraction: 0.9,
+            retry_yaw_step_rad: 0.04,
+            retry_yaw_steps: 3,
             initial_threshold_m: 0.5,
             min_threshold_m: 0.1,
             max_threshold_m: 0.0,
@@ -76,7 +98,10 @@ impl Default for ScanToMapParams {
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
             neighbour_search: NeighbourSearch::KdTree,
-            icp: IcpParams::default(),
+            icp: IcpParams {
+                reuse_correspondences: true,
+                ..IcpParams::default()
+            },
         }
     }
 }
@@ -95,7 +120,10 @@ pub struct Registered<const D: usize> {
 pub struct ScanToMap<const D: usize> {
     params: ScanToMapParams,
     map: VoxelMap<D>,
-    target: Option<KdTarget<D>>,
+    target: Option<TwoTierTarget<D>>,
+    /// Points (world frame) of the keyframes added since the last full rebuild.
+    recent_points: Vec<Point<D>>,
+    keyframes_since_rebuild: usize,
     threshold: AdaptiveThreshold,
     last_keyframe: Option<Rigid<D>>,
     /// Reused per scan so the loop does not allocate hash tables and point buffers.
@@ -111,6 +139,8 @@ impl<const D: usize> ScanToMap<D> {
             map: VoxelMap::new(params.map_voxel_m, params.max_points_per_voxel)
                 .with_min_point_spacing(params.map_min_point_spacing_m),
             target: None,
+            recent_points: Vec::new(),
+            keyframes_since_rebuild: 0,
             threshold: AdaptiveThreshold::new(
                 params.initial_threshold_m,
                 params.min_motion_m,
@@ -158,7 +188,8 @@ impl<const D: usize> ScanToMap<D> {
             }
             _ => first_scan,
         };
-        if self.is_keyframe(&registered.pose) {
+        // A scan that fell back to the prediction is not trusted enough to shape the map.
+        if !registered.fallback && self.is_keyframe(&registered.pose) {
             if !self.params.two_stage_downsampling {
                 self.downsampler
                     .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
@@ -185,7 +216,19 @@ impl<const D: usize> ScanToMap<D> {
             max_correspondence_m: self.threshold.threshold_m(),
             ..self.params.icp
         };
-        let result = align(source, target, predicted, &icp_params);
+        let mut result = self.align_from(source, target, predicted, &icp_params);
+        if result.inlier_fraction < self.params.retry_inlier_fraction {
+            for k in 1..=self.params.retry_yaw_steps {
+                for sign in [-1.0, 1.0] {
+                    let yaw = sign * k as f64 * self.params.retry_yaw_step_rad;
+                    let seed = predicted.compose(&yaw_rotation(yaw));
+                    let candidate = self.align_from(source, target, &seed, &icp_params);
+                    if candidate.inlier_fraction > result.inlier_fraction {
+                        result = candidate;
+                    }
+                }
+            }
+        }
         let correction = predicted.between(&result.transform);
         let plausible = result.inlier_fraction >= self.params.min_inlier_fraction
             && correction.translation.norm() <= self.params.max_correction_m
@@ -198,6 +241,31 @@ impl<const D: usize> ScanToMap<D> {
             },
             icp: Some(result),
             fallback: !plausible,
+        }
+    }
+
+    /// ICP from `seed` with the adaptive gate, then the optional narrow refinement.
+    fn align_from<T: NearestNeighbours<D> + Sync>(
+        &self,
+        source: &[Point<D>],
+        target: &T,
+        seed: &Rigid<D>,
+        icp_params: &IcpParams,
+    ) -> IcpResult<D> {
+        let result = align(source, target, seed, icp_params);
+        if self.params.refine_threshold_m <= 0.0
+            || self.params.refine_threshold_m >= icp_params.max_correspondence_m
+        {
+            return result;
+        }
+        let refine_params = IcpParams {
+            max_correspondence_m: self.params.refine_threshold_m,
+            ..*icp_params
+        };
+        let refined = align(source, target, &result.transform, &refine_params);
+        IcpResult {
+            iterations: result.iterations + refined.iterations,
+            ..refined
         }
     }
 
@@ -218,16 +286,41 @@ impl<const D: usize> ScanToMap<D> {
         }
     }
 
-    /// Adds the (already downsampled) scan at `pose`, prunes far voxels, rebuilds the target.
+    /// Adds the (already downsampled) scan at `pose` and refreshes the search structure.
+    /// With the kd-tree search, the map is pruned and its full tree rebuilt only every
+    /// `full_rebuild_keyframes` keyframes (both walk the whole map); the keyframes in between
+    /// go to the small tree of recent points.
     fn add_to_map(&mut self, insert_sensor: &[Point<D>], pose: &Rigid<D>) {
         let points_world = pose.transform_points(insert_sensor);
         self.map.add_points(&points_world);
-        self.map
-            .remove_far(&pose.translation, self.params.local_map_radius_m);
-        if self.params.neighbour_search == NeighbourSearch::KdTree {
-            self.target = Some(KdTarget::new(self.map.points()));
-        }
         self.last_keyframe = Some(*pose);
+        if self.params.neighbour_search != NeighbourSearch::KdTree {
+            self.map
+                .remove_far(&pose.translation, self.params.local_map_radius_m);
+            return;
+        }
+        self.keyframes_since_rebuild += 1;
+        match self.target.take() {
+            Some(target)
+                if self.keyframes_since_rebuild < self.params.full_rebuild_keyframes.max(1) =>
+            {
+                self.recent_points.extend_from_slice(&points_world);
+                self.target = Some(TwoTierTarget {
+                    full: target.full,
+                    recent: Some(KdTarget::new(self.recent_points.clone())),
+                });
+            }
+            _ => {
+                self.map
+                    .remove_far(&pose.translation, self.params.local_map_radius_m);
+                self.keyframes_since_rebuild = 0;
+                self.recent_points.clear();
+                self.target = Some(TwoTierTarget {
+                    full: KdTarget::new(self.map.points()),
+                    recent: None,
+                });
+            }
+        }
     }
 
     /// The current gate (m).
@@ -237,5 +330,45 @@ impl<const D: usize> ScanToMap<D> {
 
     pub fn map_points(&self) -> Vec<Point<D>> {
         self.map.points()
+    }
+}
+
+/// A rotation by `yaw` (rad) in the plane of the first two axes (about z in 3D).
+fn yaw_rotation<const D: usize>(yaw: f64) -> Rigid<D> {
+    let mut t = Rigid::<D>::identity();
+    let (s, c) = yaw.sin_cos();
+    t.rotation[(0, 0)] = c;
+    t.rotation[(0, 1)] = -s;
+    t.rotation[(1, 0)] = s;
+    t.rotation[(1, 1)] = c;
+    t
+}
+
+/// The local map as a kd-tree over all of it (rebuilt now and then) plus one over the points
+/// added since (rebuilt at every keyframe, small): the nearest neighbour is the nearer of the two.
+pub struct TwoTierTarget<const D: usize> {
+    full: KdTarget<D>,
+    recent: Option<KdTarget<D>>,
+}
+
+impl<const D: usize> NearestNeighbours<D> for TwoTierTarget<D> {
+    fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
+        let a = self.full.nearest(query);
+        let b = self.recent.as_ref().and_then(|r| r.nearest(query));
+        match (a, b) {
+            (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
+            (a, b) => a.or(b),
+        }
+    }
+
+    fn nearest_with_margin(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
+        let a = self.full.nearest_two(query);
+        let b = self.recent.as_ref().and_then(|r| r.nearest_two(query));
+        match (a, b) {
+            // The margin is the second-nearest over both trees.
+            (Some(a), Some(b)) if b.1 < a.1 => Some((b.0, b.1, b.2.min(a.1))),
+            (Some(a), Some(b)) => Some((a.0, a.1, a.2.min(b.1))),
+            (a, b) => a.or(b),
+        }
     }
 }

@@ -79,7 +79,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     match format {
         DatasetFormat::Carmen => {
             let mut timer = StageTimer::new();
-            let data = timer.time("load", || dataset::load_carmen_with(&args.input, &config.dataset))?;
+            let data = timer.time("load", || {
+                dataset::load_carmen_with(&args.input, &config.dataset)
+            })?;
             process_dataset(data, &config, out.path(), timer, !args.quiet)?;
         }
         DatasetFormat::Ece276a => {
@@ -89,7 +91,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
             };
             for n in indices {
                 let mut timer = StageTimer::new();
-                let data = timer.time("load", || dataset::load_ece276a_with(&args.input, n, &config.dataset))?;
+                let data = timer.time("load", || {
+                    dataset::load_ece276a_with(&args.input, n, &config.dataset)
+                })?;
                 let dir = out.file(&n.to_string());
                 std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 process_dataset(data, &config, &dir, timer, !args.quiet)?;
@@ -104,7 +108,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
 }
 
 /// Runs every stage on one dataset and writes its outputs into `dir`.
-pub fn process_dataset(data: Dataset2d, config: &Config, dir: &Path, mut timer: StageTimer, progress: bool) -> Result<SlamRun> {
+pub fn process_dataset(
+    data: Dataset2d,
+    config: &Config,
+    dir: &Path,
+    mut timer: StageTimer,
+    progress: bool,
+) -> Result<SlamRun> {
     let mut run = slam(&data, config, &mut timer, progress)?;
     timer.time("outputs", || write_outputs(&run, dir))?;
     let (stages, total_seconds) = timer.finish();
@@ -115,10 +125,17 @@ pub fn process_dataset(data: Dataset2d, config: &Config, dir: &Path, mut timer: 
 }
 
 /// The SLAM stages proper, no file output.
-pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress: bool) -> Result<SlamRun> {
+pub fn slam(
+    data: &Dataset2d,
+    config: &Config,
+    timer: &mut StageTimer,
+    progress: bool,
+) -> Result<SlamRun> {
     let times_s: Vec<f64> = data.scans.iter().map(|s| s.logged_time_s).collect();
     let sync_times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
-    let odometry = timer.time("odometry", || crate::odometry::poses_at(&data.odometry, &sync_times_s, &config.odometry))?;
+    let odometry = timer.time("odometry", || {
+        crate::odometry::poses_at(&data.odometry, &sync_times_s, &config.odometry)
+    })?;
 
     timer.start("scan_points");
     let mut invalid_readings = 0;
@@ -148,13 +165,18 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress:
 
     let mut report = RunReport {
         input: data.path.display().to_string(),
-        format: serde_json::to_value(data.format).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
+        format: serde_json::to_value(data.format)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default(),
         scans: data.scans.len(),
         invalid_readings,
         icp_fallbacks,
         ..RunReport::default()
     };
-    report.extra.insert("max_range_readings".into(), max_range_readings.into());
+    report
+        .extra
+        .insert("max_range_readings".into(), max_range_readings.into());
     Ok(SlamRun {
         dataset_name: data.name.clone(),
         report,
@@ -169,7 +191,12 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress:
 
 /// Scan-to-map ICP seeded by the odometry increment; returns `T_world_robot` per scan and
 /// the number of fallbacks to the odometry increment.
-pub fn match_scans(scans_robot: &[Vec<Point<2>>], odometry: &[Rigid2], config: &Config, progress: bool) -> (Vec<Rigid2>, usize) {
+pub fn match_scans(
+    scans_robot: &[Vec<Point<2>>],
+    odometry: &[Rigid2],
+    config: &Config,
+    progress: bool,
+) -> (Vec<Rigid2>, usize) {
     let mut matcher = ScanToMap::<2>::new(config.matching);
     let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
     let mut fallbacks = 0;
@@ -199,12 +226,28 @@ pub const COLOUR_ICP: [u8; 3] = [30, 110, 220];
 pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
 
 fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
-    tum::write_tum_2d(&dir.join("trajectory_odometry.tum"), &run.times_s, &run.odometry)?;
+    tum::write_tum_2d(
+        &dir.join("trajectory_odometry.tum"),
+        &run.times_s,
+        &run.odometry,
+    )?;
     tum::write_tum_2d(&dir.join("trajectory_icp.tum"), &run.times_s, &run.icp)?;
     let (odo_xy, icp_xy) = (xy(&run.odometry), xy(&run.icp));
-    mapfiles::write_map_png(&dir.join("map_odometry.png"), &run.map_odometry, &[(&odo_xy, COLOUR_ODOMETRY)])?;
-    mapfiles::write_map_png(&dir.join("map_icp.png"), &run.map_icp, &[(&icp_xy, COLOUR_ICP)])?;
-    mapfiles::write_map_server(&dir.join("map_icp.pgm"), &dir.join("map_icp.yaml"), &run.map_icp)?;
+    mapfiles::write_map_png(
+        &dir.join("map_odometry.png"),
+        &run.map_odometry,
+        &[(&odo_xy, COLOUR_ODOMETRY)],
+    )?;
+    mapfiles::write_map_png(
+        &dir.join("map_icp.png"),
+        &run.map_icp,
+        &[(&icp_xy, COLOUR_ICP)],
+    )?;
+    mapfiles::write_map_server(
+        &dir.join("map_icp.pgm"),
+        &dir.join("map_icp.yaml"),
+        &run.map_icp,
+    )?;
     let tracks = vec![
         plot::Track {
             label: "odometry".into(),
