@@ -14,11 +14,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Optimise a g2o pose graph (SE(2) or SE(3)).
+    Posegraph(gridslam::graph::PosegraphArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {};
+    let result: gridslam::Result<()> = match cli.command {
+        Command::Posegraph(args) => gridslam::graph::run_posegraph(&args),
+    };
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(1);

@@ -1,0 +1,598 @@
+//! Sparse Gauss-Newton and Levenberg-Marquardt on the pose manifold.
+//!
+//! The normal equations H δ = −g are assembled straight into the fixed upper-triangular CSC
+//! pattern ([`BlockPattern`]), so each iteration is: relinearise, refill values, refactor
+//! (symbolic analysis reused), solve, retract. The anchored poses ([`PoseGraph::anchors`]) are
+//! not variables at all, which fixes the gauge exactly.
+
+use crate::error::{Error, Result};
+use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
+use crate::graph::linear::{LinearSolverKind, SparseSolver};
+use crate::graph::sparse::{BlockPattern, BlockSlot};
+use crate::graph::{Kernel, PoseGraph};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Optimisation method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Gauss-Newton: stops when a step no longer lowers the cost.
+    #[default]
+    #[value(name = "gn")]
+    #[serde(rename = "gn")]
+    GaussNewton,
+    /// Levenberg-Marquardt with Marquardt's diagonal damping.
+    #[value(name = "lm")]
+    #[serde(rename = "lm")]
+    LevenbergMarquardt,
+}
+
+/// Optimiser settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimizerConfig {
+    /// Gauss-Newton or Levenberg-Marquardt.
+    pub method: Method,
+    /// Objective: g2o's χ² or SE-Sync's F (robust kernels apply to either).
+    pub cost: Cost,
+    /// Most linear solves.
+    pub max_iterations: usize,
+    /// Converged when an accepted step lowers the cost by less than this fraction.
+    pub relative_tolerance: f64,
+    /// Sparse solver for the normal equations.
+    pub linear_solver: LinearSolverKind,
+    /// Levenberg-Marquardt: initial damping λ (relative to the diagonal of H).
+    pub lm_initial_lambda: f64,
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::GaussNewton,
+            cost: Cost::G2o,
+            max_iterations: 100,
+            relative_tolerance: 1e-7,
+            linear_solver: LinearSolverKind::default(),
+            lm_initial_lambda: 1e-5,
+        }
+    }
+}
+
+/// What an optimisation did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizeReport {
+    /// Linear solves performed (LM counts rejected trials too).
+    pub iterations: usize,
+    /// g2o χ² before and after.
+    pub chi2_initial: f64,
+    pub chi2_final: f64,
+    /// The minimised objective (with kernels) before and after.
+    pub cost_initial: f64,
+    pub cost_final: f64,
+    /// Whether the relative-decrease criterion was met (else: iteration limit or stalled).
+    pub converged: bool,
+    /// Wall time of the optimisation (s), including the symbolic analysis.
+    pub seconds: f64,
+    /// Name of the linear solver used.
+    pub linear_solver: String,
+}
+
+/// How one edge enters the system: variable slots and whitening.
+struct EdgeTerm {
+    from: usize,
+    to: usize,
+    var_from: Option<usize>,
+    var_to: Option<usize>,
+    slot_from: Option<BlockSlot>,
+    slot_to: Option<BlockSlot>,
+    slot_between: Option<BlockSlot>,
+    whitening: Whitening,
+    kernel: Option<Kernel>,
+}
+
+enum Whitening {
+    /// g2o cost: r = U e with Ω = UᵀU (row-major DOF×DOF in a MAX_DOF² array).
+    Sqrt(Box<[f64; MAX_DOF * MAX_DOF]>),
+    /// SE-Sync cost: rotation rows × √κ, translation rows × √τ.
+    Sesync { sqrt_kappa: f64, sqrt_tau: f64 },
+}
+
+/// The fixed structure of the problem.
+struct Problem {
+    cost: Cost,
+    /// Variable index of each pose (None for anchors).
+    var_of_pose: Vec<Option<usize>>,
+    pattern: BlockPattern,
+    terms: Vec<EdgeTerm>,
+    diagonal: Vec<usize>,
+}
+
+impl Problem {
+    fn new<G: PoseGroup>(graph: &PoseGraph<G>, cost: Cost) -> Result<Self> {
+        let anchors = graph.anchors();
+        let mut var_of_pose = vec![None; graph.poses.len()];
+        let mut n_vars = 0;
+        for (k, v) in var_of_pose.iter_mut().enumerate() {
+            if anchors.binary_search(&k).is_err() {
+                *v = Some(n_vars);
+                n_vars += 1;
+            }
+        }
+        let pairs: Vec<(usize, usize)> = graph
+            .edges
+            .iter()
+            .filter_map(|e| Some((var_of_pose[e.from]?, var_of_pose[e.to]?)))
+            .collect();
+        let pattern = BlockPattern::new(G::DOF, n_vars, &pairs);
+        let mut terms = Vec::with_capacity(graph.edges.len());
+        for (k, e) in graph.edges.iter().enumerate() {
+            let var_from = var_of_pose[e.from];
+            let var_to = var_of_pose[e.to];
+            let whitening = match cost {
+                Cost::G2o => Whitening::Sqrt(Box::new(
+                    G::information_sqrt(&e.information).ok_or_else(|| {
+                        Error::msg(format!(
+                            "edge {k} ({}->{}): information matrix is not positive definite",
+                            e.from, e.to
+                        ))
+                    })?,
+                )),
+                Cost::Sesync => {
+                    let (kappa, tau) = G::sesync_weights(&e.information);
+                    Whitening::Sesync {
+                        sqrt_kappa: kappa.max(0.0).sqrt(),
+                        sqrt_tau: tau.max(0.0).sqrt(),
+                    }
+                }
+            };
+            terms.push(EdgeTerm {
+                from: e.from,
+                to: e.to,
+                var_from,
+                var_to,
+                slot_from: var_from.and_then(|v| pattern.slot(v, v)),
+                slot_to: var_to.and_then(|v| pattern.slot(v, v)),
+                slot_between: match (var_from, var_to) {
+                    (Some(a), Some(b)) => pattern.slot(a, b),
+                    _ => None,
+                },
+                whitening,
+                kernel: e.kernel,
+            });
+        }
+        let diagonal = pattern.diagonal_indices();
+        Ok(Self {
+            cost,
+            var_of_pose,
+            pattern,
+            terms,
+            diagonal,
+        })
+    }
+
+    /// Whitened residual (and Jacobians) of one edge at `poses`.
+    fn linearize<G: PoseGroup>(
+        &self,
+        term: &EdgeTerm,
+        graph: &PoseGraph<G>,
+        poses: &[G::Pose],
+        edge: usize,
+        jacobians: bool,
+    ) -> Linearized {
+        let e = &graph.edges[edge];
+        let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
+        match (&term.whitening, self.cost) {
+            (Whitening::Sqrt(u), _) => {
+                let raw = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
+                let mut out = raw;
+                let dof = G::DOF;
+                for r in 0..dof {
+                    let row = &u[r * MAX_DOF..r * MAX_DOF + dof];
+                    // U is upper triangular: only columns ≥ r contribute.
+                    out.residual[r] = (r..dof).map(|m| row[m] * raw.residual[m]).sum();
+                    if jacobians {
+                        for c in 0..dof {
+                            out.jac_from[r][c] = (r..dof).map(|m| row[m] * raw.jac_from[m][c]).sum();
+                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * raw.jac_to[m][c]).sum();
+                        }
+                    }
+                }
+                out
+            }
+            (
+                Whitening::Sesync {
+                    sqrt_kappa,
+                    sqrt_tau,
+                },
+                _,
+            ) => {
+                let mut out = G::sesync_linearize(&e.measurement, x_from, x_to, jacobians);
+                let rot_rows = G::DIM * G::DIM;
+                for r in 0..out.rows {
+                    let s = if r < rot_rows { *sqrt_kappa } else { *sqrt_tau };
+                    out.residual[r] *= s;
+                    if jacobians {
+                        for c in 0..G::DOF {
+                            out.jac_from[r][c] *= s;
+                            out.jac_to[r][c] *= s;
+                        }
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// The objective Σ ρ(‖r‖²) at `poses`.
+    fn cost_at<G: PoseGroup>(&self, graph: &PoseGraph<G>, poses: &[G::Pose]) -> f64 {
+        self.terms
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let lin = self.linearize(t, graph, poses, k, false);
+                let s: f64 = lin.residual[..lin.rows].iter().map(|v| v * v).sum();
+                t.kernel.map_or(s, |kernel| kernel.evaluate(s).0)
+            })
+            .sum()
+    }
+
+    /// Fills `values` (H, upper CSC) and `gradient` (g = Jᵀ W r) at `poses`.
+    fn build<G: PoseGroup>(
+        &self,
+        graph: &PoseGraph<G>,
+        poses: &[G::Pose],
+        values: &mut [f64],
+        gradient: &mut [f64],
+    ) {
+        let dof = G::DOF;
+        values.fill(0.0);
+        gradient.fill(0.0);
+        let mut block = [0.0; MAX_DOF * MAX_DOF];
+        for (k, t) in self.terms.iter().enumerate() {
+            if t.var_from.is_none() && t.var_to.is_none() {
+                continue;
+            }
+            let lin = self.linearize(t, graph, poses, k, true);
+            let rows = lin.rows;
+            let s: f64 = lin.residual[..rows].iter().map(|v| v * v).sum();
+            let w = t.kernel.map_or(1.0, |kernel| kernel.evaluate(s).1);
+            let sides = [
+                (t.var_from, t.slot_from, &lin.jac_from),
+                (t.var_to, t.slot_to, &lin.jac_to),
+            ];
+            for (var, slot, jac) in sides {
+                let (Some(var), Some(slot)) = (var, slot) else {
+                    continue;
+                };
+                jtj(jac, jac, rows, dof, w, &mut block);
+                self.pattern.add_block(values, slot, &block, MAX_DOF, false);
+                for c in 0..dof {
+                    let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
+                    gradient[var * dof + c] += w * g;
+                }
+            }
+            if let (Some(slot), Some(vf), Some(vt)) = (t.slot_between, t.var_from, t.var_to) {
+                // H[from, to] = w J_fromᵀ J_to; the slot's row block is the smaller variable.
+                jtj(&lin.jac_from, &lin.jac_to, rows, dof, w, &mut block);
+                self.pattern
+                    .add_block(values, slot, &block, MAX_DOF, vf > vt);
+            }
+        }
+    }
+}
+
+/// out = w Aᵀ B (rows × dof each), row-major with stride MAX_DOF.
+#[inline]
+fn jtj(
+    a: &[[f64; MAX_DOF]],
+    b: &[[f64; MAX_DOF]],
+    rows: usize,
+    dof: usize,
+    w: f64,
+    out: &mut [f64; MAX_DOF * MAX_DOF],
+) {
+    for i in 0..dof {
+        for j in 0..dof {
+            let mut s = 0.0;
+            for r in 0..rows {
+                s += a[r][i] * b[r][j];
+            }
+            out[i * MAX_DOF + j] = w * s;
+        }
+    }
+}
+
+/// Poses after the step δ (variables only).
+fn apply_step<G: PoseGroup>(problem: &Problem, poses: &[G::Pose], step: &[f64]) -> Vec<G::Pose> {
+    let dof = G::DOF;
+    poses
+        .iter()
+        .zip(&problem.var_of_pose)
+        .map(|(p, var)| match var {
+            Some(v) => G::retract(p, &step[v * dof..(v + 1) * dof]),
+            None => *p,
+        })
+        .collect()
+}
+
+/// Optimises `graph.poses` in place. Validates the graph first (information matrices must
+/// be positive definite; the error names the offending edges).
+pub fn optimize<G: PoseGroup>(
+    graph: &mut PoseGraph<G>,
+    config: &OptimizerConfig,
+) -> Result<OptimizeReport> {
+    graph.validate()?;
+    let start = Instant::now();
+    let chi2_initial = graph.chi2();
+    let problem = Problem::new(graph, config.cost)?;
+    let mut solver = config.linear_solver.make()?;
+    let n = problem.pattern.dim();
+    let mut report = OptimizeReport {
+        iterations: 0,
+        chi2_initial,
+        chi2_final: chi2_initial,
+        cost_initial: problem.cost_at(graph, &graph.poses),
+        cost_final: 0.0,
+        converged: false,
+        seconds: 0.0,
+        linear_solver: config.linear_solver.name().to_string(),
+    };
+    let mut poses = graph.poses.clone();
+    let mut cost = report.cost_initial;
+    if n > 0 && !graph.edges.is_empty() {
+        solver.analyse(&problem.pattern)?;
+        let mut state = IterationState {
+            problem: &problem,
+            solver: solver.as_mut(),
+            values: vec![0.0; problem.pattern.nnz()],
+            gradient: vec![0.0; n],
+        };
+        match config.method {
+            Method::GaussNewton => {
+                gauss_newton(graph, config, &mut state, &mut poses, &mut cost, &mut report)?
+            }
+            Method::LevenbergMarquardt => {
+                levenberg_marquardt(graph, config, &mut state, &mut poses, &mut cost, &mut report)?
+            }
+        }
+    } else {
+        report.converged = true;
+    }
+    graph.poses = poses;
+    report.cost_final = cost;
+    report.chi2_final = graph.chi2();
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+struct IterationState<'a> {
+    problem: &'a Problem,
+    solver: &'a mut dyn SparseSolver,
+    values: Vec<f64>,
+    gradient: Vec<f64>,
+}
+
+impl IterationState<'_> {
+    /// δ = −H⁻¹ g with the current values (damped by the caller if needed).
+    fn solve(&mut self, values: &[f64]) -> Option<Vec<f64>> {
+        self.solver.factor(values).ok()?;
+        let mut step: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
+        self.solver.solve(&mut step);
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
+}
+
+fn relative_decrease(old: f64, new: f64) -> f64 {
+    (old - new) / old.abs().max(f64::MIN_POSITIVE)
+}
+
+fn gauss_newton<G: PoseGroup>(
+    graph: &PoseGraph<G>,
+    config: &OptimizerConfig,
+    state: &mut IterationState,
+    poses: &mut Vec<G::Pose>,
+    cost: &mut f64,
+    report: &mut OptimizeReport,
+) -> Result<()> {
+    while report.iterations < config.max_iterations {
+        state
+            .problem
+            .build(graph, poses, &mut state.values, &mut state.gradient);
+        let values = std::mem::take(&mut state.values);
+        let step = state.solve(&values);
+        state.values = values;
+        report.iterations += 1;
+        let Some(step) = step else {
+            return Err(Error::msg(
+                "Gauss-Newton: the normal equations are singular (is every pose connected to \
+                 an anchored pose?); try --method lm",
+            ));
+        };
+        let candidate = apply_step::<G>(state.problem, poses, &step);
+        let new_cost = state.problem.cost_at(graph, &candidate);
+        let decrease = relative_decrease(*cost, new_cost);
+        if new_cost <= *cost {
+            *poses = candidate;
+            *cost = new_cost;
+        }
+        if decrease < config.relative_tolerance {
+            // Either converged, or the step went uphill (GN has no safeguard): stop with the
+            // better iterate, flagged as converged only if the change is at noise level.
+            report.converged = decrease > -config.relative_tolerance;
+            break;
+        }
+    }
+    Ok(())
+}
+
+fn levenberg_marquardt<G: PoseGroup>(
+    graph: &PoseGraph<G>,
+    config: &OptimizerConfig,
+    state: &mut IterationState,
+    poses: &mut Vec<G::Pose>,
+    cost: &mut f64,
+    report: &mut OptimizeReport,
+) -> Result<()> {
+    const LAMBDA_MAX: f64 = 1e12;
+    let mut lambda = config.lm_initial_lambda;
+    let mut rebuild = true;
+    let mut damped = vec![0.0; state.values.len()];
+    while report.iterations < config.max_iterations {
+        if rebuild {
+            state
+                .problem
+                .build(graph, poses, &mut state.values, &mut state.gradient);
+            rebuild = false;
+        }
+        damped.copy_from_slice(&state.values);
+        for &d in &state.problem.diagonal {
+            damped[d] += lambda * state.values[d].max(1e-9);
+        }
+        let step = state.solve(&damped);
+        report.iterations += 1;
+        let accepted = step.and_then(|step| {
+            let candidate = apply_step::<G>(state.problem, poses, &step);
+            let new_cost = state.problem.cost_at(graph, &candidate);
+            (new_cost <= *cost).then_some((candidate, new_cost))
+        });
+        match accepted {
+            Some((candidate, new_cost)) => {
+                let decrease = relative_decrease(*cost, new_cost);
+                *poses = candidate;
+                *cost = new_cost;
+                lambda = (lambda / 10.0).max(1e-12);
+                rebuild = true;
+                if decrease < config.relative_tolerance {
+                    report.converged = true;
+                    break;
+                }
+            }
+            None => {
+                lambda *= 10.0;
+                if lambda > LAMBDA_MAX {
+                    // No step lowers the cost any more: a (local) minimum.
+                    report.converged = true;
+                    break;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Rigid2, Rigid3};
+    use crate::graph::{Edge, Se2, Se3};
+
+    /// A square loop with consistent measurements: the optimum has χ² = 0 and recovers the
+    /// true poses from a perturbed start.
+    fn square_graph() -> (PoseGraph<Se2>, Vec<Rigid2>) {
+        let truth: Vec<Rigid2> = (0..4)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_2;
+                Rigid2::from_xy_yaw(a.cos(), a.sin(), a + std::f64::consts::FRAC_PI_2)
+            })
+            .collect();
+        let mut g = PoseGraph::<Se2>::new();
+        g.poses = truth
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let noise = Rigid2::from_xy_yaw(0.1 * k as f64, -0.05 * k as f64, 0.1 * k as f64);
+                if k == 0 { *p } else { p.compose(&noise) }
+            })
+            .collect();
+        let info = Se2::information_identity();
+        for k in 0..4 {
+            let j = (k + 1) % 4;
+            g.edges
+                .push(Edge::new(k, j, truth[k].between(&truth[j]), info));
+        }
+        (g, truth)
+    }
+
+    #[test]
+    fn gn_and_lm_recover_a_consistent_loop() {
+        for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
+            for cost in [Cost::G2o, Cost::Sesync] {
+                let (mut g, truth) = square_graph();
+                let config = OptimizerConfig {
+                    method,
+                    cost,
+                    ..OptimizerConfig::default()
+                };
+                let report = optimize(&mut g, &config).unwrap();
+                assert!(report.chi2_final < 1e-12, "{method:?} {cost:?}: {report:?}");
+                for (p, t) in g.poses.iter().zip(&truth) {
+                    assert!((p.translation - t.translation).norm() < 1e-6);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn se3_chain_with_fixed_pose_keeps_anchor() {
+        let truth: Vec<Rigid3> = (0..5)
+            .map(|k| {
+                let k = k as f64;
+                Rigid3::from_translation_quaternion([k, 0.3 * k, 0.1 * k], [0.05 * k, 0.0, 0.1 * k, 1.0])
+            })
+            .collect();
+        let mut g = PoseGraph::<Se3>::new();
+        g.poses = truth.iter().map(|p| p.compose(&Rigid3::from_translation_quaternion([0.1, 0.0, -0.1], [0.02, 0.01, 0.0, 1.0]))).collect();
+        g.poses[2] = truth[2];
+        g.fixed = vec![2];
+        let info = Se3::information_identity();
+        for k in 0..4 {
+            g.edges.push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
+        }
+        g.edges.push(Edge::new(0, 4, truth[0].between(&truth[4]), info));
+        let report = optimize(&mut g, &OptimizerConfig::default()).unwrap();
+        assert!(report.converged && report.chi2_final < 1e-12, "{report:?}");
+        assert_eq!(g.poses[2], truth[2]);
+        for (p, t) in g.poses.iter().zip(&truth) {
+            assert!((p.translation - t.translation).norm() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn robust_kernel_resists_a_wrong_loop_closure() {
+        // A straight 10-pose corridor (odometry exact) plus one wrong loop closure claiming
+        // pose 9 sits on pose 0.
+        let truth: Vec<Rigid2> = (0..10).map(|k| Rigid2::from_xy_yaw(k as f64, 0.0, 0.0)).collect();
+        let build = |kernel: Option<Kernel>| {
+            let mut g = PoseGraph::<Se2>::new();
+            g.poses = truth.clone();
+            let info = Se2::information_from_fn(|r, c| if r == c { 100.0 } else { 0.0 });
+            for k in 0..9 {
+                g.edges.push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
+            }
+            g.edges.push(Edge::new(0, 9, Rigid2::identity(), info));
+            g.set_kernels(None, kernel);
+            g
+        };
+        let mut plain = build(None);
+        optimize(&mut plain, &OptimizerConfig::default()).unwrap();
+        let mut robust = build(Some(Kernel::Cauchy { scale: 1.0 }));
+        let config = OptimizerConfig {
+            method: Method::LevenbergMarquardt,
+            ..OptimizerConfig::default()
+        };
+        optimize(&mut robust, &config).unwrap();
+        let end_plain = plain.poses[9].translation.x;
+        let end_robust = robust.poses[9].translation.x;
+        assert!(end_plain < 6.0, "least squares is bent by the outlier: {end_plain}");
+        assert!((end_robust - 9.0).abs() < 0.05, "robust end pose at {end_robust}");
+    }
+
+    #[test]
+    fn indefinite_information_is_reported_with_edge_id() {
+        let (mut g, _) = square_graph();
+        g.edges[2].information[(0, 0)] = -1.0;
+        let err = optimize(&mut g, &OptimizerConfig::default()).unwrap_err().to_string();
+        assert!(err.contains("2 (2->3)") && err.contains("positive definite"), "{err}");
+    }
+}
