@@ -34,6 +34,9 @@ pub struct PosegraphArgs {
     /// Most linear solves.
     #[arg(long, default_value_t = 100)]
     pub max_iterations: usize,
+    /// Converged when a step lowers the objective by less than this fraction.
+    #[arg(long, default_value_t = OptimizerConfig::default().relative_tolerance)]
+    pub tolerance: f64,
     /// Objective: g2o's χ² with the full information matrices, or SE-Sync's F (whose global
     /// optimum is the published f*).
     #[arg(long, value_enum, default_value_t = Cost::G2o)]
@@ -90,6 +93,7 @@ fn run_group<G: PoseGroup>(
         method: args.method,
         cost: args.cost,
         max_iterations: args.max_iterations,
+        relative_tolerance: args.tolerance,
         linear_solver: args.solver,
         ..OptimizerConfig::default()
     };

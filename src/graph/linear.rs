@@ -11,15 +11,25 @@ use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use serde::{Deserialize, Serialize};
 
-/// Which sparse solver to use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+/// Which sparse solver to use. The default is faer when the `faer` feature is on (it is
+/// faster on every benchmark graph), else qdldl.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum LinearSolverKind {
     /// clarabel's QDLDL (AMD + LDLᵀ), always available.
-    #[default]
     Qdldl,
     /// faer's sparse Cholesky (needs the `faer` cargo feature).
     Faer,
+}
+
+impl Default for LinearSolverKind {
+    fn default() -> Self {
+        if cfg!(feature = "faer") {
+            LinearSolverKind::Faer
+        } else {
+            LinearSolverKind::Qdldl
+        }
+    }
 }
 
 impl LinearSolverKind {
@@ -115,7 +125,9 @@ impl SparseSolver for QdldlSolver {
 mod faer_solver {
     use super::*;
     use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::sparse::linalg::cholesky::{SymbolicCholesky, factorize_symbolic_cholesky};
+    use faer::sparse::linalg::cholesky::{
+        SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    };
     use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
     use faer::{Conj, MatMut, Par, Side};
 
@@ -130,15 +142,53 @@ mod faer_solver {
         solve_buffer: Option<MemBuffer>,
     }
 
+    /// AMD on the block graph (36× fewer entries than the scalar pattern in 3D), expanded to
+    /// a scalar permutation that keeps each block's entries together (good supernodes).
+    fn block_amd_ordering(pattern: &BlockPattern) -> Result<(Vec<usize>, Vec<usize>)> {
+        let nb = pattern.n_blocks;
+        let (colptr, rowval) = pattern.block_csc();
+        let sym = SymbolicSparseColMatRef::new_checked(nb, nb, &colptr, None, &rowval);
+        let mut block_fwd = vec![0usize; nb];
+        let mut block_inv = vec![0usize; nb];
+        let mut buffer = MemBuffer::new(faer::sparse::linalg::amd::order_scratch::<usize>(
+            nb,
+            rowval.len(),
+        ));
+        faer::sparse::linalg::amd::order(
+            &mut block_fwd,
+            &mut block_inv,
+            sym,
+            Default::default(),
+            MemStack::new(&mut buffer),
+        )
+        .map_err(|e| Error::msg(format!("faer AMD ordering failed: {e:?}")))?;
+        let b = pattern.block;
+        let mut forward = vec![0usize; nb * b];
+        let mut inverse = vec![0usize; nb * b];
+        for (new_block, &old_block) in block_fwd.iter().enumerate() {
+            for k in 0..b {
+                forward[new_block * b + k] = old_block * b + k;
+                inverse[old_block * b + k] = new_block * b + k;
+            }
+        }
+        Ok((forward, inverse))
+    }
+
     impl SparseSolver for FaerSolver {
         fn analyse(&mut self, pattern: &BlockPattern) -> Result<()> {
             let n = pattern.dim();
             self.colptr = pattern.colptr.clone();
             self.rowval = pattern.rowval.clone();
+            let (forward, inverse) = block_amd_ordering(pattern)?;
+            let perm = faer::perm::PermRef::new_checked(&forward, &inverse, n);
             let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.colptr, None, &self.rowval);
-            let symbolic =
-                factorize_symbolic_cholesky(sym, Side::Upper, Default::default(), Default::default())
-                    .map_err(|e| Error::msg(format!("faer analysis failed: {e:?}")))?;
+            let symbolic = factorize_symbolic_cholesky(
+                sym,
+                Side::Upper,
+                SymmetricOrdering::Custom(perm),
+                Default::default(),
+            )
+            .map_err(|e| Error::msg(format!("faer analysis failed: {e:?}")))?;
             self.l_values = vec![0.0; symbolic.len_val()];
             self.factor_buffer = Some(MemBuffer::new(
                 symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),

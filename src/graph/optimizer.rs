@@ -17,7 +17,7 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Gauss-Newton: stops when a step no longer lowers the cost.
+    /// Gauss-Newton, with step halving when a full step goes uphill.
     #[default]
     #[value(name = "gn")]
     #[serde(rename = "gn")]
@@ -52,7 +52,8 @@ impl Default for OptimizerConfig {
             method: Method::GaussNewton,
             cost: Cost::G2o,
             max_iterations: 100,
-            relative_tolerance: 1e-7,
+            // gtsam's default relativeErrorTol, so that both stop after the same work.
+            relative_tolerance: 1e-5,
             linear_solver: LinearSolverKind::default(),
             lm_initial_lambda: 1e-5,
         }
@@ -387,6 +388,9 @@ fn relative_decrease(old: f64, new: f64) -> f64 {
     (old - new) / old.abs().max(f64::MIN_POSITIVE)
 }
 
+/// Most step halvings per Gauss-Newton iteration.
+const MAX_HALVINGS: usize = 8;
+
 fn gauss_newton<G: PoseGroup>(
     graph: &PoseGraph<G>,
     config: &OptimizerConfig,
@@ -409,17 +413,30 @@ fn gauss_newton<G: PoseGroup>(
                  an anchored pose?); try --method lm",
             ));
         };
-        let candidate = apply_step::<G>(state.problem, poses, &step);
-        let new_cost = state.problem.cost_at(graph, &candidate);
-        let decrease = relative_decrease(*cost, new_cost);
-        if new_cost <= *cost {
-            *poses = candidate;
-            *cost = new_cost;
+        // Backtracking: a full GN step that goes uphill (far from the optimum, or
+        // ill-conditioned graphs) is halved a few times before giving up.
+        let mut scale = 1.0;
+        let mut best = None;
+        for _ in 0..MAX_HALVINGS {
+            let scaled: Vec<f64> = step.iter().map(|v| v * scale).collect();
+            let candidate = apply_step::<G>(state.problem, poses, &scaled);
+            let new_cost = state.problem.cost_at(graph, &candidate);
+            if new_cost <= *cost {
+                best = Some((candidate, new_cost));
+                break;
+            }
+            scale *= 0.5;
         }
+        let Some((candidate, new_cost)) = best else {
+            // No descent along the GN direction: a minimum up to numerical precision.
+            report.converged = true;
+            break;
+        };
+        let decrease = relative_decrease(*cost, new_cost);
+        *poses = candidate;
+        *cost = new_cost;
         if decrease < config.relative_tolerance {
-            // Either converged, or the step went uphill (GN has no safeguard): stop with the
-            // better iterate, flagged as converged only if the change is at noise level.
-            report.converged = decrease > -config.relative_tolerance;
+            report.converged = true;
             break;
         }
     }

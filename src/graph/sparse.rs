@@ -62,6 +62,19 @@ impl BlockPattern {
         }
     }
 
+    /// The block-level pattern (one entry per block, upper triangle incl. the diagonal) as
+    /// CSC (colptr, rowval): for orderings computed on the block graph.
+    pub fn block_csc(&self) -> (Vec<usize>, Vec<usize>) {
+        let mut colptr = Vec::with_capacity(self.n_blocks + 1);
+        let mut rowval = Vec::new();
+        colptr.push(0);
+        for rows in &self.col_blocks {
+            rowval.extend_from_slice(rows);
+            colptr.push(rowval.len());
+        }
+        (colptr, rowval)
+    }
+
     /// Scalar dimension.
     pub fn dim(&self) -> usize {
         self.block * self.n_blocks
