@@ -9,9 +9,12 @@
 //! κ and τ are SE-Sync's weights, so this is the chordal relaxation of SE-Sync's objective.
 //! Anchored poses keep their current rotation and translation.
 
+// Index loops over small dense blocks read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::{Error, Result};
 use crate::geometry::Rigid;
-use crate::graph::linear::{QdldlSolver, SparseSolver};
+use crate::graph::linear::{LinearSolverKind, SparseSolver};
 use crate::graph::sparse::BlockPattern;
 use crate::graph::{PoseGraph, PoseGroup};
 use crate::matching::kabsch::project_to_rotation;
@@ -40,7 +43,7 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
         .filter_map(|e| Some((var_of_pose[e.from]?, var_of_pose[e.to]?)))
         .collect();
     let pattern = BlockPattern::new(D, n_vars, &pairs);
-    let mut solver = QdldlSolver::default();
+    let mut solver = LinearSolverKind::default().make()?;
     solver.analyse(&pattern)?;
     let weights: Vec<(f64, f64)> = graph
         .edges
@@ -81,7 +84,7 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
             add_off_diagonal(&pattern, &mut values, vi, vj, &(-z_rot * kappa));
         }
     }
-    factor(&mut solver, &values)?;
+    factor(solver.as_mut(), &values)?;
     let mut rotations = vec![SMatrix::<f64, D, D>::zeros(); n_vars];
     for (k, b) in rhs.iter_mut().enumerate() {
         solver.solve(b);
@@ -122,7 +125,7 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
             add_off_diagonal(&pattern, &mut values, vi, vj, &m);
         }
     }
-    factor(&mut solver, &values)?;
+    factor(solver.as_mut(), &values)?;
     solver.solve(&mut b);
     for (pose, var) in graph.poses.iter_mut().zip(&var_of_pose) {
         if let Some(v) = var {
@@ -132,7 +135,7 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
     Ok(())
 }
 
-fn factor(solver: &mut QdldlSolver, values: &[f64]) -> Result<()> {
+fn factor(solver: &mut dyn SparseSolver, values: &[f64]) -> Result<()> {
     solver.factor(values).map_err(|_| {
         Error::msg(
             "chordal initialisation: the linear system is singular (is every pose connected to \
@@ -190,8 +193,12 @@ mod tests {
         g.poses[0] = truth[0];
         for k in 0..8 {
             let j = (k + 1) % 8;
-            g.edges
-                .push(Edge::new(k, j, truth[k].between(&truth[j]), Se2::information_identity()));
+            g.edges.push(Edge::new(
+                k,
+                j,
+                truth[k].between(&truth[j]),
+                Se2::information_identity(),
+            ));
         }
         Se2::chordal_initialize(&mut g).unwrap();
         for (p, t) in g.poses.iter().zip(&truth) {
@@ -202,16 +209,29 @@ mod tests {
         let truth3: Vec<Rigid3> = (0..6)
             .map(|k| {
                 let k = k as f64;
-                Rigid3::from_translation_quaternion([k, k * k * 0.1, -k], [0.3 * k, -0.2, 0.1 * k, 1.0])
+                Rigid3::from_translation_quaternion(
+                    [k, k * k * 0.1, -k],
+                    [0.3 * k, -0.2, 0.1 * k, 1.0],
+                )
             })
             .collect();
         let mut g3 = PoseGraph::<Se3>::new();
         g3.poses = vec![Rigid3::identity(); 6];
         g3.poses[0] = truth3[0];
         for k in 0..5 {
-            g3.edges.push(Edge::new(k, k + 1, truth3[k].between(&truth3[k + 1]), Se3::information_identity()));
+            g3.edges.push(Edge::new(
+                k,
+                k + 1,
+                truth3[k].between(&truth3[k + 1]),
+                Se3::information_identity(),
+            ));
         }
-        g3.edges.push(Edge::new(5, 0, truth3[5].between(&truth3[0]), Se3::information_identity()));
+        g3.edges.push(Edge::new(
+            5,
+            0,
+            truth3[5].between(&truth3[0]),
+            Se3::information_identity(),
+        ));
         Se3::chordal_initialize(&mut g3).unwrap();
         for (p, t) in g3.poses.iter().zip(&truth3) {
             assert!((p.translation - t.translation).norm() < 1e-9);

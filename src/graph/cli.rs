@@ -148,9 +148,15 @@ fn run_group<G: PoseGroup>(
             report.chi2_final,
             sesync_objective,
             report.iterations,
-            if report.converged { "" } else { " (not converged)" }
+            if report.converged {
+                ""
+            } else {
+                " (not converged)"
+            }
         );
-        println!("load {load_seconds:.3} s, optimise {optimize_seconds:.3} s (init {init_seconds:.3} s)");
+        println!(
+            "load {load_seconds:.3} s, optimise {optimize_seconds:.3} s (init {init_seconds:.3} s)"
+        );
     }
     Ok(())
 }

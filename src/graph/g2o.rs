@@ -81,7 +81,10 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
                 .insert(id[0], (line_no, G::pose_from_fields(&fields)))
                 .is_some()
             {
-                return Err(bad(line_no, format!("{tag}: vertex {} defined twice", id[0])));
+                return Err(bad(
+                    line_no,
+                    format!("{tag}: vertex {} defined twice", id[0]),
+                ));
             }
         } else if tag == G::EDGE_TAG {
             let (ids, fields) = parse_fields(&rest, 2, G::POSE_FIELDS + info_fields)
@@ -97,7 +100,10 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
                 ));
             }
             if ids[0] == ids[1] {
-                return Err(bad(line_no, format!("{tag}: edge from vertex {} to itself", ids[0])));
+                return Err(bad(
+                    line_no,
+                    format!("{tag}: edge from vertex {} to itself", ids[0]),
+                ));
             }
             raw_edges.push(RawEdge {
                 line: line_no,
@@ -148,10 +154,19 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
     graph.poses = vertices.values().map(|(_, p)| *p).collect();
     for e in &raw_edges {
         let (Some(from), Some(to)) = (index_of(e.from), index_of(e.to)) else {
-            let missing = if index_of(e.from).is_none() { e.from } else { e.to };
+            let missing = if index_of(e.from).is_none() {
+                e.from
+            } else {
+                e.to
+            };
             return Err(bad(
                 e.line,
-                format!("{} {} {}: vertex {missing} does not exist", G::EDGE_TAG, e.from, e.to),
+                format!(
+                    "{} {} {}: vertex {missing} does not exist",
+                    G::EDGE_TAG,
+                    e.from,
+                    e.to
+                ),
             ));
         };
         graph
@@ -159,7 +174,8 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
             .push(Edge::new(from, to, e.measurement, e.information));
     }
     for (line, id) in fixed_ids {
-        let idx = index_of(id).ok_or_else(|| bad(line, format!("FIX: vertex {id} does not exist")))?;
+        let idx =
+            index_of(id).ok_or_else(|| bad(line, format!("FIX: vertex {id} does not exist")))?;
         graph.fixed.push(idx);
     }
     graph.fixed.sort_unstable();
@@ -259,8 +275,8 @@ pub fn compose_odometry_chain<G: PoseGroup>(graph: &mut PoseGraph<G>) -> Result<
 }
 
 /// Writes `graph` as g2o text (vertex ids `ids`, or 0..n when None), atomically. Numbers are
-/// printed with Rust's shortest round-trip format, so reading the file back gives the same
-/// values bit for bit (poses of SE(3) are stored as quaternions, which round to ~1e-16).
+/// printed with Rust's shortest round-trip format (translations and information entries read
+/// back bit for bit; rotations go through an angle or a quaternion, exact to ~1e-16).
 pub fn write_g2o<G: PoseGroup>(
     path: &Path,
     graph: &PoseGraph<G>,

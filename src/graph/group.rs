@@ -11,6 +11,9 @@
 //! - SE-Sync (Rosen et al. 2019, Problem 1): κ‖Rⱼ − Rᵢ R̃‖²_F + τ‖tⱼ − tᵢ − Rᵢ t̃‖², with κ, τ
 //!   derived from Ω as in SE-Sync's `read_g2o_file`. Its global optimum is the published f*.
 
+// Index loops over small dense blocks read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 use crate::geometry::{Rigid, Rigid2, Rigid3};
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -317,13 +320,16 @@ impl PoseGroup for Se2 {
         [pose.translation.x, pose.translation.y, 0.0]
     }
     fn pose_is_finite(pose: &Rigid2) -> bool {
-        pose.rotation.iter().chain(pose.translation.iter()).all(|v| v.is_finite())
+        pose.rotation
+            .iter()
+            .chain(pose.translation.iter())
+            .all(|v| v.is_finite())
     }
     fn information_entry(info: &Self::Information, row: usize, col: usize) -> f64 {
         info[(row, col)]
     }
-    fn information_from_fn(mut f: impl FnMut(usize, usize) -> f64) -> Self::Information {
-        SMatrix::<f64, 3, 3>::from_fn(|r, c| f(r, c))
+    fn information_from_fn(f: impl FnMut(usize, usize) -> f64) -> Self::Information {
+        SMatrix::<f64, 3, 3>::from_fn(f)
     }
     fn information_sqrt(info: &Self::Information) -> Option<[f64; MAX_DOF * MAX_DOF]> {
         upper_cholesky(info)
@@ -400,13 +406,16 @@ impl PoseGroup for Se3 {
         [pose.translation.x, pose.translation.y, pose.translation.z]
     }
     fn pose_is_finite(pose: &Rigid3) -> bool {
-        pose.rotation.iter().chain(pose.translation.iter()).all(|v| v.is_finite())
+        pose.rotation
+            .iter()
+            .chain(pose.translation.iter())
+            .all(|v| v.is_finite())
     }
     fn information_entry(info: &Self::Information, row: usize, col: usize) -> f64 {
         info[(row, col)]
     }
-    fn information_from_fn(mut f: impl FnMut(usize, usize) -> f64) -> Self::Information {
-        Matrix6::from_fn(|r, c| f(r, c))
+    fn information_from_fn(f: impl FnMut(usize, usize) -> f64) -> Self::Information {
+        Matrix6::from_fn(f)
     }
     fn information_sqrt(info: &Self::Information) -> Option<[f64; MAX_DOF * MAX_DOF]> {
         upper_cholesky(info)

@@ -84,13 +84,7 @@ impl SparseSolver for QdldlSolver {
         for idx in pattern.diagonal_indices() {
             values[idx] = 1.0;
         }
-        let matrix = CscMatrix::new(
-            n,
-            n,
-            pattern.colptr.clone(),
-            pattern.rowval.clone(),
-            values,
-        );
+        let matrix = CscMatrix::new(n, n, pattern.colptr.clone(), pattern.rowval.clone(), values);
         // No silent regularisation: a non-positive pivot must be reported, not patched.
         let settings = QDLDLSettings {
             regularize_enable: false,
@@ -221,7 +215,8 @@ mod faer_solver {
         }
 
         fn solve(&mut self, rhs: &mut [f64]) {
-            let (Some(symbolic), Some(buffer)) = (self.symbolic.as_ref(), self.solve_buffer.as_mut())
+            let (Some(symbolic), Some(buffer)) =
+                (self.symbolic.as_ref(), self.solve_buffer.as_mut())
             else {
                 return;
             };

@@ -82,7 +82,7 @@ pub fn proximity_candidates<const D: usize>(
     min_index_gap: usize,
     max_per_pose: usize,
 ) -> Vec<Candidate> {
-    if positions.is_empty() || max_per_pose == 0 || !(radius_m > 0.0) {
+    if positions.is_empty() || max_per_pose == 0 || radius_m.is_nan() || radius_m <= 0.0 {
         return Vec::new();
     }
     let coords: Vec<[f64; D]> = positions.iter().map(|p| (*p).into()).collect();
@@ -97,12 +97,16 @@ pub fn proximity_candidates<const D: usize>(
             .filter(|&(_, i)| i + min_index_gap < j)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        out.extend(near.into_iter().take(max_per_pose).map(|(d2, i)| Candidate {
-            older: i,
-            newer: j,
-            distance_m: d2.sqrt(),
-            kind: CandidateKind::Proximity,
-        }));
+        out.extend(
+            near.into_iter()
+                .take(max_per_pose)
+                .map(|(d2, i)| Candidate {
+                    older: i,
+                    newer: j,
+                    distance_m: d2.sqrt(),
+                    kind: CandidateKind::Proximity,
+                }),
+        );
     }
     out
 }
@@ -121,10 +125,7 @@ pub fn loop_closure_candidates<const D: usize>(
         config.max_per_pose,
     );
     for c in proximity {
-        if !all
-            .iter()
-            .any(|a| a.older == c.older && a.newer == c.newer)
-        {
+        if !all.iter().any(|a| a.older == c.older && a.newer == c.newer) {
             all.push(c);
         }
     }
@@ -166,8 +167,11 @@ mod tests {
         let positions = two_laps();
         // Neighbouring poses are 0.628 m apart; radius 0.7 m catches k ± 1 and k ± 100 (± 1).
         let c = proximity_candidates(&positions, 0.7, 10, 1);
-        assert_eq!(c.len(), 100, "one per pose of the second lap");
-        for cand in &c {
+        // One per pose of the second lap, plus pose 99 closing the first lap onto pose 0.
+        assert_eq!(c.len(), 101);
+        assert_eq!((c[0].older, c[0].newer), (0, 99));
+        assert!((c[0].distance_m - 20.0 * (std::f64::consts::PI / 100.0).sin()).abs() < 1e-9);
+        for cand in &c[1..] {
             assert_eq!(cand.newer - cand.older, 100, "{cand:?}");
             assert!(cand.distance_m < 1e-9);
         }
@@ -188,9 +192,16 @@ mod tests {
         };
         let c = loop_closure_candidates(&two_laps(), &config);
         // (0, 100) is found by both searches and kept once, as an interval candidate.
-        assert_eq!(c.iter().filter(|c| c.older == 0 && c.newer == 100).count(), 1);
-        assert_eq!(c.len(), 100);
+        assert_eq!(
+            c.iter().filter(|c| c.older == 0 && c.newer == 100).count(),
+            1
+        );
+        assert_eq!(c.len(), 101);
         assert!(c.windows(2).all(|w| w[0].newer <= w[1].newer));
-        assert_eq!(c[0].kind, CandidateKind::Interval);
+        assert_eq!(c[0].kind, CandidateKind::Proximity);
+        assert_eq!(
+            (c[1].older, c[1].newer, c[1].kind),
+            (0, 100, CandidateKind::Interval)
+        );
     }
 }

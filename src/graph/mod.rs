@@ -178,7 +178,9 @@ impl<G: PoseGroup> PoseGraph<G> {
             return Err(Error::msg(format!("pose {k} is not finite")));
         }
         if let Some(&f) = self.fixed.iter().find(|&&f| f >= n) {
-            return Err(Error::msg(format!("fixed pose {f} does not exist ({n} poses)")));
+            return Err(Error::msg(format!(
+                "fixed pose {f} does not exist ({n} poses)"
+            )));
         }
         let mut bad_index = Vec::new();
         let mut bad_info = Vec::new();

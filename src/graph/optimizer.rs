@@ -5,6 +5,9 @@
 //! (symbolic analysis reused), solve, retract. The anchored poses ([`PoseGraph::anchors`]) are
 //! not variables at all, which fixes the gauge exactly.
 
+// Index loops over small dense blocks read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::{Error, Result};
 use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
 use crate::graph::linear::{LinearSolverKind, SparseSolver};
@@ -194,7 +197,8 @@ impl Problem {
                     out.residual[r] = (r..dof).map(|m| row[m] * raw.residual[m]).sum();
                     if jacobians {
                         for c in 0..dof {
-                            out.jac_from[r][c] = (r..dof).map(|m| row[m] * raw.jac_from[m][c]).sum();
+                            out.jac_from[r][c] =
+                                (r..dof).map(|m| row[m] * raw.jac_from[m][c]).sum();
                             out.jac_to[r][c] = (r..dof).map(|m| row[m] * raw.jac_to[m][c]).sum();
                         }
                     }
@@ -350,12 +354,22 @@ pub fn optimize<G: PoseGroup>(
             gradient: vec![0.0; n],
         };
         match config.method {
-            Method::GaussNewton => {
-                gauss_newton(graph, config, &mut state, &mut poses, &mut cost, &mut report)?
-            }
-            Method::LevenbergMarquardt => {
-                levenberg_marquardt(graph, config, &mut state, &mut poses, &mut cost, &mut report)?
-            }
+            Method::GaussNewton => gauss_newton(
+                graph,
+                config,
+                &mut state,
+                &mut poses,
+                &mut cost,
+                &mut report,
+            )?,
+            Method::LevenbergMarquardt => levenberg_marquardt(
+                graph,
+                config,
+                &mut state,
+                &mut poses,
+                &mut cost,
+                &mut report,
+            )?,
         }
     } else {
         report.converged = true;
@@ -555,18 +569,31 @@ mod tests {
         let truth: Vec<Rigid3> = (0..5)
             .map(|k| {
                 let k = k as f64;
-                Rigid3::from_translation_quaternion([k, 0.3 * k, 0.1 * k], [0.05 * k, 0.0, 0.1 * k, 1.0])
+                Rigid3::from_translation_quaternion(
+                    [k, 0.3 * k, 0.1 * k],
+                    [0.05 * k, 0.0, 0.1 * k, 1.0],
+                )
             })
             .collect();
         let mut g = PoseGraph::<Se3>::new();
-        g.poses = truth.iter().map(|p| p.compose(&Rigid3::from_translation_quaternion([0.1, 0.0, -0.1], [0.02, 0.01, 0.0, 1.0]))).collect();
+        g.poses = truth
+            .iter()
+            .map(|p| {
+                p.compose(&Rigid3::from_translation_quaternion(
+                    [0.1, 0.0, -0.1],
+                    [0.02, 0.01, 0.0, 1.0],
+                ))
+            })
+            .collect();
         g.poses[2] = truth[2];
         g.fixed = vec![2];
         let info = Se3::information_identity();
         for k in 0..4 {
-            g.edges.push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
+            g.edges
+                .push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
         }
-        g.edges.push(Edge::new(0, 4, truth[0].between(&truth[4]), info));
+        g.edges
+            .push(Edge::new(0, 4, truth[0].between(&truth[4]), info));
         let report = optimize(&mut g, &OptimizerConfig::default()).unwrap();
         assert!(report.converged && report.chi2_final < 1e-12, "{report:?}");
         assert_eq!(g.poses[2], truth[2]);
@@ -579,13 +606,16 @@ mod tests {
     fn robust_kernel_resists_a_wrong_loop_closure() {
         // A straight 10-pose corridor (odometry exact) plus one wrong loop closure claiming
         // pose 9 sits on pose 0.
-        let truth: Vec<Rigid2> = (0..10).map(|k| Rigid2::from_xy_yaw(k as f64, 0.0, 0.0)).collect();
+        let truth: Vec<Rigid2> = (0..10)
+            .map(|k| Rigid2::from_xy_yaw(k as f64, 0.0, 0.0))
+            .collect();
         let build = |kernel: Option<Kernel>| {
             let mut g = PoseGraph::<Se2>::new();
             g.poses = truth.clone();
             let info = Se2::information_from_fn(|r, c| if r == c { 100.0 } else { 0.0 });
             for k in 0..9 {
-                g.edges.push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
+                g.edges
+                    .push(Edge::new(k, k + 1, truth[k].between(&truth[k + 1]), info));
             }
             g.edges.push(Edge::new(0, 9, Rigid2::identity(), info));
             g.set_kernels(None, kernel);
@@ -601,15 +631,26 @@ mod tests {
         optimize(&mut robust, &config).unwrap();
         let end_plain = plain.poses[9].translation.x;
         let end_robust = robust.poses[9].translation.x;
-        assert!(end_plain < 6.0, "least squares is bent by the outlier: {end_plain}");
-        assert!((end_robust - 9.0).abs() < 0.05, "robust end pose at {end_robust}");
+        assert!(
+            end_plain < 6.0,
+            "least squares is bent by the outlier: {end_plain}"
+        );
+        assert!(
+            (end_robust - 9.0).abs() < 0.05,
+            "robust end pose at {end_robust}"
+        );
     }
 
     #[test]
     fn indefinite_information_is_reported_with_edge_id() {
         let (mut g, _) = square_graph();
         g.edges[2].information[(0, 0)] = -1.0;
-        let err = optimize(&mut g, &OptimizerConfig::default()).unwrap_err().to_string();
-        assert!(err.contains("2 (2->3)") && err.contains("positive definite"), "{err}");
+        let err = optimize(&mut g, &OptimizerConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("2 (2->3)") && err.contains("positive definite"),
+            "{err}"
+        );
     }
 }

@@ -2,6 +2,9 @@
 //! matrix. Built once per graph; each iteration only refills the value array, so the linear
 //! solver can keep its symbolic analysis (ordering, elimination tree) across iterations.
 
+// Index loops over small dense blocks read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 /// Upper-triangular CSC pattern of a symmetric matrix made of `block`×`block` blocks.
 #[derive(Clone, Debug)]
 pub struct BlockPattern {
@@ -131,9 +134,7 @@ impl BlockPattern {
 
     /// Indices in the value array of the diagonal entries (for Levenberg-Marquardt damping).
     pub fn diagonal_indices(&self) -> Vec<usize> {
-        (0..self.dim())
-            .map(|c| self.colptr[c + 1] - 1)
-            .collect()
+        (0..self.dim()).map(|c| self.colptr[c + 1] - 1).collect()
     }
 
     /// y = H x using the upper triangle (for tests and residual checks).
