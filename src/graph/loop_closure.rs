@@ -8,7 +8,7 @@
 //!
 //! Output order is deterministic: by newer pose, then distance, then older pose.
 
-use crate::geometry::Point;
+use crate::geometry::{Point, Rigid};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +53,11 @@ pub struct Candidate {
     /// Distance between the two positions (m).
     pub distance_m: f64,
     pub kind: CandidateKind,
+}
+
+/// The positions (translations, m) of poses, the input of the searches below.
+pub fn positions<const D: usize>(poses: &[Rigid<D>]) -> Vec<Point<D>> {
+    poses.iter().map(|p| p.translation).collect()
 }
 
 /// Pose k against pose k − `interval`, for k = interval, 2·interval, ...

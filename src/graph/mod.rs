@@ -142,6 +142,18 @@ impl<G: PoseGroup> PoseGraph<G> {
         Self::default()
     }
 
+    /// Appends a pose (`T_world_k`) and returns its index k.
+    pub fn add_pose(&mut self, pose: G::Pose) -> usize {
+        self.poses.push(pose);
+        self.poses.len() - 1
+    }
+
+    /// Appends an edge and returns its index.
+    pub fn add_edge(&mut self, edge: Edge<G>) -> usize {
+        self.edges.push(edge);
+        self.edges.len() - 1
+    }
+
     /// The poses that anchor the gauge: `fixed`, or pose 0 when none is fixed.
     pub fn anchors(&self) -> Vec<usize> {
         if self.fixed.is_empty() {
