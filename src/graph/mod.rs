@@ -35,7 +35,7 @@ pub enum Kernel {
     Huber { delta: f64 },
     /// ρ(s) = c² ln(1 + s/c²).
     Cauchy { scale: f64 },
-    /// Dynamic covariance scaling (Agarwal et al. 2013): s scaled by min(1, 2φ/(φ+s))².
+    /// Dynamic covariance scaling (Agarwal et al. 2013): weight min(1, 2φ/(φ+s))².
     Dcs { phi: f64 },
 }
 
@@ -57,9 +57,14 @@ impl Kernel {
                 (c2 * (s / c2).ln_1p(), 1.0 / (1.0 + s / c2))
             }
             Kernel::Dcs { phi } => {
-                let scale = (2.0 * phi / (phi + s)).min(1.0);
-                let w = scale * scale;
-                (w * s, w)
+                // IRLS weight min(1, 2φ/(φ+s))²; its integral ρ(s) = φ(3s − φ)/(φ + s) for
+                // s > φ (as g2o's RobustKernelDCS), bounded by 3φ.
+                if s <= phi {
+                    (s, 1.0)
+                } else {
+                    let scale = 2.0 * phi / (phi + s);
+                    (phi * (3.0 * s - phi) / (phi + s), scale * scale)
+                }
             }
         }
     }
@@ -286,6 +291,18 @@ mod tests {
             assert!((rho - 1e-6).abs() < 1e-9 && (w - 1.0).abs() < 1e-5, "{k:?}");
             let (_, w_far) = k.evaluate(100.0);
             assert!(w_far < 0.2, "{k:?}: {w_far}");
+        }
+        // The weight is the derivative of ρ (IRLS = Gauss-Newton on ρ).
+        for k in [
+            Kernel::Huber { delta: 1.5 },
+            Kernel::Cauchy { scale: 2.0 },
+            Kernel::Dcs { phi: 3.0 },
+        ] {
+            for s in [0.5, 2.0, 5.0, 40.0] {
+                let h = 1e-6;
+                let numeric = (k.evaluate(s + h).0 - k.evaluate(s - h).0) / (2.0 * h);
+                assert!((numeric - k.evaluate(s).1).abs() < 1e-6, "{k:?} at {s}");
+            }
         }
         // Huber at s = 4, delta 1: rho = 2·1·2 − 1 = 3, w = 1/2.
         assert_eq!(Kernel::Huber { delta: 1.0 }.evaluate(4.0), (3.0, 0.5));

@@ -431,6 +431,7 @@ fn gauss_newton<G: PoseGroup>(
         // ill-conditioned graphs) is halved a few times before giving up.
         let mut scale = 1.0;
         let mut best = None;
+        let mut lowest_tried = f64::INFINITY;
         for _ in 0..MAX_HALVINGS {
             let scaled: Vec<f64> = step.iter().map(|v| v * scale).collect();
             let candidate = apply_step::<G>(state.problem, poses, &scaled);
@@ -439,11 +440,13 @@ fn gauss_newton<G: PoseGroup>(
                 best = Some((candidate, new_cost));
                 break;
             }
+            lowest_tried = lowest_tried.min(new_cost);
             scale *= 0.5;
         }
         let Some((candidate, new_cost)) = best else {
-            // No descent along the GN direction: a minimum up to numerical precision.
-            report.converged = true;
+            // No descent along the GN direction: at a minimum if the rise is at noise level,
+            // else stalled (reported as not converged).
+            report.converged = relative_decrease(*cost, lowest_tried) > -config.relative_tolerance;
             break;
         };
         let decrease = relative_decrease(*cost, new_cost);
