@@ -107,8 +107,9 @@ pub trait PoseGroup: Copy + Clone + std::fmt::Debug + Default + Send + Sync + 's
         jacobians: bool,
     ) -> Linearized;
 
-    /// Rotation and translation as the generic rigid transform (for chordal initialisation).
+    /// Pose from its g2o fields (`x y θ`, or `x y z qx qy qz qw`).
     fn pose_from_fields(fields: &[f64]) -> Self::Pose;
+    /// The g2o fields of a pose (quaternion with w ≥ 0).
     fn pose_to_fields(pose: &Self::Pose) -> Vec<f64>;
     /// Chordal initialisation (see [`crate::graph::chordal`]).
     fn chordal_initialize(graph: &mut crate::graph::PoseGraph<Self>) -> crate::Result<()>;

@@ -266,6 +266,12 @@ impl<G: PoseGroup> PoseGraph<G> {
     }
 }
 
+/// Replaces the free poses by the chordal initialisation (rotations by linear least squares,
+/// projected onto SO(D), then translations); see [`chordal`].
+pub fn chordal_initialize<G: PoseGroup>(graph: &mut PoseGraph<G>) -> Result<()> {
+    G::chordal_initialize(graph)
+}
+
 /// "a, b, c, ... (N more)" for error messages.
 fn list_some(items: &[String]) -> String {
     const SHOWN: usize = 10;
