@@ -25,6 +25,8 @@ enum Command {
     Icp(gridslam::pipeline::icp_warmup::IcpArgs),
     /// Score a run: relations metric, ATE/RPE, map IoU, KITTI metric.
     Eval(gridslam::eval::EvalArgs),
+    /// Optimise a g2o pose graph (SE(2) or SE(3)).
+    Posegraph(gridslam::graph::PosegraphArgs),
 }
 
 fn main() {
@@ -35,6 +37,7 @@ fn main() {
         Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(args),
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
         Command::Eval(args) => gridslam::eval::run_eval(args),
+        Command::Posegraph(args) => gridslam::graph::run_posegraph(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");
