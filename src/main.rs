@@ -14,11 +14,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Write a simulated ECE 276A dataset with ground truth.
+    Simulate(gridslam::sim::SimulateArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {};
+    let result: gridslam::Result<()> = match cli.command {
+        Command::Simulate(args) => gridslam::sim::run_simulate(&args),
+    };
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(1);
