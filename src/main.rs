@@ -15,14 +15,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
+    Icp(gridslam::pipeline::icp_warmup::IcpArgs),
+    /// Score a run: relations metric, ATE/RPE, map IoU.
+    Eval(gridslam::eval::EvalArgs),
     /// Write a simulated ECE 276A dataset with ground truth.
     Simulate(gridslam::sim::SimulateArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {
-        Command::Simulate(args) => gridslam::sim::run_simulate(&args),
+    let result: gridslam::Result<()> = match &cli.command {
+        Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
+        Command::Eval(args) => gridslam::eval::run_eval(args),
+        Command::Simulate(args) => gridslam::sim::run_simulate(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -6,6 +6,7 @@
 //! LiDAR on the robot.
 
 pub mod carmen;
+pub mod clouds;
 pub mod ece276a;
 pub mod npz;
 

@@ -1,4 +1,7 @@
 //! Maps: the log-odds occupancy grid with Bresenham ray tracing, and the texture map.
 
+pub mod bresenham;
 pub mod occupancy;
 pub mod texture;
+
+pub use occupancy::{MappingConfig, OccupancyGrid, build_map};

@@ -17,7 +17,7 @@
 //! Texture PNGs are RGBA, north up (image row 0 = the grid's top row); alpha 255 marks a
 //! textured cell, alpha 0 an untextured or masked one.
 
-use crate::dataset::ece276a::Kinect;
+use crate::dataset::ece276a::{Kinect, disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result};
 use crate::geometry::Rigid2;
 use crate::maps::occupancy::{CellState, OccupancyGrid};
@@ -215,18 +215,6 @@ pub struct KinectFrames {
     pub disparity: Vec<KinectFrame>,
     /// RGB PNGs in time order.
     pub rgb: Vec<KinectFrame>,
-}
-
-/// `dataRGBD/Disparity{N}/disparity{N}_{k}.png` (k from 1).
-pub fn disparity_png_path(root: &Path, index: u32, k: usize) -> PathBuf {
-    root.join(format!(
-        "dataRGBD/Disparity{index}/disparity{index}_{k}.png"
-    ))
-}
-
-/// `dataRGBD/RGB{N}/rgb{N}_{k}.png` (k from 1).
-pub fn rgb_png_path(root: &Path, index: u32, k: usize) -> PathBuf {
-    root.join(format!("dataRGBD/RGB{index}/rgb{index}_{k}.png"))
 }
 
 impl KinectFrames {

@@ -19,9 +19,8 @@ pub mod world;
 
 use crate::dataset::ece276a::{Ece276aRecording, Kinect};
 use crate::error::{Error, Result, WithPath};
-use crate::maps::texture::{
-    KINECT_HEIGHT, KINECT_WIDTH, KinectCalibration, disparity_png_path, rgb_png_path,
-};
+use crate::dataset::ece276a::{disparity_png_path, rgb_png_path};
+use crate::maps::texture::{KINECT_HEIGHT, KINECT_WIDTH, KinectCalibration};
 use crate::outputs::atomic::OutputDir;
 use motion::{MotionConfig, Trajectory};
 use rng::Rng;
@@ -268,7 +267,7 @@ pub fn write_simulation(out_dir: &Path, sim: &Simulation) -> Result<SimSummary> 
     for sub in ["data", "groundtruth"] {
         std::fs::create_dir_all(root.join(sub)).with_path(root.join(sub))?;
     }
-    write_recording(root, &sim.recording)?;
+    crate::dataset::ece276a::write_recording(root, &sim.recording)?;
     if sim.config.kinect.enabled {
         write_kinect_images(root, sim)?;
     }
@@ -441,7 +440,6 @@ pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
         ..SimConfig::default()
     };
     let sim = simulate(&config)?;
-    eprintln!("TIMING simulate {:.2}", started.elapsed().as_secs_f64());
     let summary = write_simulation(&args.out, &sim)?;
     let seconds = started.elapsed().as_secs_f64();
     if args.json {
@@ -471,7 +469,3 @@ pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-// TEMPORARY until h/data lands.
-fn write_recording(_root: &Path, _rec: &Ece276aRecording) -> Result<()> {
-    Ok(())
-}
