@@ -51,8 +51,15 @@ fn round_trip_through_the_course_reader() {
         let img = image::open(ece276a::rgb_png_path(&root, 20, k)).unwrap();
         assert!(matches!(img, image::DynamicImage::ImageRgb8(_)));
     }
-    assert!(!ece276a::disparity_png_path(&root, 20, kinect.disparity_time_stamps.len() + 1).exists());
-    for name in ["trajectory.tum", "occupancy.png", "texture.png", "occupancy.yaml"] {
+    assert!(
+        !ece276a::disparity_png_path(&root, 20, kinect.disparity_time_stamps.len() + 1).exists()
+    );
+    for name in [
+        "trajectory.tum",
+        "occupancy.png",
+        "texture.png",
+        "occupancy.yaml",
+    ] {
         assert!(root.join("groundtruth").join(name).is_file(), "{name}");
     }
     let gt = gridslam::outputs::tum::read_tum(&root.join("groundtruth/trajectory.tum")).unwrap();
@@ -62,7 +69,11 @@ fn round_trip_through_the_course_reader() {
 #[test]
 fn same_seed_same_bytes() {
     let tmp = tempfile::tempdir().unwrap();
-    let (a, b, c) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("c"));
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
     sim::write_simulation(&a, &sim::simulate(&config(11, 2.5)).unwrap()).unwrap();
     sim::write_simulation(&b, &sim::simulate(&config(11, 2.5)).unwrap()).unwrap();
     sim::write_simulation(&c, &sim::simulate(&config(12, 2.5)).unwrap()).unwrap();
@@ -70,7 +81,11 @@ fn same_seed_same_bytes() {
     assert!(fa.len() > 150, "{} files", fa.len());
     assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
     for (name, bytes) in &fa {
-        assert!(bytes == &fb[name], "{} differs between runs", name.display());
+        assert!(
+            bytes == &fb[name],
+            "{} differs between runs",
+            name.display()
+        );
     }
     // Another seed changes the noise.
     let hokuyo = PathBuf::from("data/Hokuyo20.npz");
@@ -123,7 +138,11 @@ fn streams_have_the_course_rates_and_shapes() {
         .sum();
     let truth = simulation.trajectory.states.last().unwrap().distance_m;
     assert!(truth > 8.0);
-    assert!((ticks * m_per_tick - truth).abs() < 0.03 * truth, "{} vs {truth}", ticks * m_per_tick);
+    assert!(
+        (ticks * m_per_tick - truth).abs() < 0.03 * truth,
+        "{} vs {truth}",
+        ticks * m_per_tick
+    );
 }
 
 #[test]
@@ -160,7 +179,9 @@ fn bad_configuration_is_an_error() {
     let tmp = tempfile::tempdir().unwrap();
     std::fs::write(tmp.path().join("precious.txt"), b"x").unwrap();
     let sim = sim::simulate(&config(1, 0.5)).unwrap();
-    let e = sim::write_simulation(tmp.path(), &sim).unwrap_err().to_string();
+    let e = sim::write_simulation(tmp.path(), &sim)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("refusing"), "{e}");
     assert!(tmp.path().join("precious.txt").exists());
 }

@@ -4,8 +4,8 @@
 use gridslam::dataset::ece276a::Kinect;
 use gridslam::maps::occupancy::OccupancyGrid;
 use gridslam::maps::texture::{
-    self, GridGeometry, KinectFrame, KinectFrames, TextureConfig, build_texture,
-    compare_textures, read_texture_png, write_texture_png,
+    self, GridGeometry, KinectFrame, KinectFrames, TextureConfig, build_texture, compare_textures,
+    read_texture_png, write_texture_png,
 };
 use gridslam::sim::{self, SimConfig, groundtruth};
 use std::path::Path;
@@ -47,7 +47,10 @@ fn groundtruth_poses_reproduce_the_floor() {
     let gt_geometry = groundtruth::read_groundtruth_geometry(&gt_dir).unwrap();
     // A grid offset by a third of a cell from the ground truth's, as a SLAM map would be.
     let geometry = GridGeometry {
-        origin_m: [gt_geometry.origin_m[0] + 0.017, gt_geometry.origin_m[1] - 0.013],
+        origin_m: [
+            gt_geometry.origin_m[0] + 0.017,
+            gt_geometry.origin_m[1] - 0.013,
+        ],
         ..gt_geometry
     };
     let grid = all_free(geometry);
@@ -65,7 +68,10 @@ fn groundtruth_poses_reproduce_the_floor() {
     let error = groundtruth::groundtruth_texture_error(&out, geometry, &gt_dir).unwrap();
     let reference = read_texture_png(&gt_dir.join("texture.png"), gt_geometry).unwrap();
     let cmp = compare_textures(&read_texture_png(&out, geometry).unwrap(), &reference);
-    eprintln!("texture error with ground-truth poses: {error:.2} over {} cells", cmp.cells_compared);
+    eprintln!(
+        "texture error with ground-truth poses: {error:.2} over {} cells",
+        cmp.cells_compared
+    );
     assert!(cmp.cells_compared > 2000);
     // Tile colours differ by 100–200 levels; a misregistered map scores tens of levels.
     assert!(error < 6.0, "texture error {error}");
@@ -109,8 +115,13 @@ fn bad_frames_are_counted_skips() {
         frame_stride: 1,
         ..TextureConfig::default()
     };
-    let map = build_texture(&frames, |t| simulation.pose_at_unix(t), &all_free(geometry), &config)
-        .unwrap();
+    let map = build_texture(
+        &frames,
+        |t| simulation.pose_at_unix(t),
+        &all_free(geometry),
+        &config,
+    )
+    .unwrap();
     assert_eq!(map.stats.frames_skipped, 4, "{:?}", map.stats.skip_reasons);
     assert_eq!(map.stats.frames_used, n - 4);
     let reasons = map.stats.skip_reasons.join("\n");
@@ -143,14 +154,18 @@ fn unusable_input_is_a_clear_error() {
         disparity: vec![frame(1.0, "d1.png")],
         rgb: vec![frame(1.0, "r1.png")],
     };
-    let e = build_texture(&frames, pose, &grid, &config).unwrap_err().to_string();
+    let e = build_texture(&frames, pose, &grid, &config)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("d1.png") && !e.contains('\n'), "{e}");
     // An RGB frame that is not a PNG.
     image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(640, 480)
         .save(tmp.path().join("d1.png"))
         .unwrap();
     std::fs::write(tmp.path().join("r1.png"), b"not a png").unwrap();
-    let e = build_texture(&frames, pose, &grid, &config).unwrap_err().to_string();
+    let e = build_texture(&frames, pose, &grid, &config)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("r1.png") && e.contains("PNG"), "{e}");
     // A dataset without images: discover says so.
     let kinect = Kinect {

@@ -256,15 +256,15 @@ impl KinectFrames {
             return None;
         }
         let after = self.rgb.partition_point(|f| f.time_s < time_s);
-        let candidates = [after.checked_sub(1), (after < self.rgb.len()).then_some(after)];
-        candidates
-            .into_iter()
-            .flatten()
-            .min_by(|&a, &b| {
-                let da = (self.rgb[a].time_s - time_s).abs();
-                let db = (self.rgb[b].time_s - time_s).abs();
-                da.total_cmp(&db).then(a.cmp(&b))
-            })
+        let candidates = [
+            after.checked_sub(1),
+            (after < self.rgb.len()).then_some(after),
+        ];
+        candidates.into_iter().flatten().min_by(|&a, &b| {
+            let da = (self.rgb[a].time_s - time_s).abs();
+            let db = (self.rgb[b].time_s - time_s).abs();
+            da.total_cmp(&db).then(a.cmp(&b))
+        })
     }
 }
 
@@ -400,9 +400,9 @@ pub fn read_rgb_png(path: &Path) -> Result<Vec<u8>> {
     check_size(path, &img)?;
     match img {
         image::DynamicImage::ImageRgb8(buf) => Ok(buf.into_raw()),
-        image::DynamicImage::ImageRgba8(buf) => Ok(image::DynamicImage::ImageRgba8(buf)
-            .to_rgb8()
-            .into_raw()),
+        image::DynamicImage::ImageRgba8(buf) => {
+            Ok(image::DynamicImage::ImageRgba8(buf).to_rgb8().into_raw())
+        }
         other => Err(Error::file(
             path,
             format!("RGB image must be 8-bit RGB, found {:?}", other.color()),
@@ -514,7 +514,10 @@ fn validate_config(config: &TextureConfig) -> Result<()> {
             "texture config: frame_stride and pixel_stride must be ≥ 1",
         ));
     }
-    if !(config.min_depth_m < config.max_depth_m) || !(config.max_pair_dt_s >= 0.0) {
+    if config.min_depth_m.partial_cmp(&config.max_depth_m) != Some(std::cmp::Ordering::Less)
+        || config.max_pair_dt_s.is_nan()
+        || config.max_pair_dt_s < 0.0
+    {
         return Err(Error::msg(
             "texture config: need min_depth_m < max_depth_m and max_pair_dt_s ≥ 0",
         ));
@@ -568,9 +571,8 @@ fn map_frame(
         }
         let k = 3 * (v as usize * KINECT_WIDTH + u as usize);
         let color = [rgb[k], rgb[k + 1], rgb[k + 2]];
-        let p_world = t_world_robot.transform_point(&crate::geometry::Point::<2>::new(
-            p_body.x, p_body.y,
-        ));
+        let p_world =
+            t_world_robot.transform_point(&crate::geometry::Point::<2>::new(p_body.x, p_body.y));
         if map.add(p_world.x, p_world.y, color) {
             points += 1;
         }
@@ -668,8 +670,7 @@ pub fn compare_textures(produced: &TextureMap, reference: &TextureMap) -> Textur
             produced_cells += 1;
             let x0 = g.origin_m[0] + col as f64 * g.resolution_m;
             let y0 = g.origin_m[1] + row as f64 * g.resolution_m;
-            if let Some(r) = reference.box_mean(x0, y0, x0 + g.resolution_m, y0 + g.resolution_m)
-            {
+            if let Some(r) = reference.box_mean(x0, y0, x0 + g.resolution_m, y0 + g.resolution_m) {
                 sum += (0..3).map(|k| (c[k] as f64 - r[k]).abs()).sum::<f64>();
                 compared += 1;
             }
@@ -775,7 +776,11 @@ mod tests {
             let v_cam = rgb.fy_px * p_opt.y / p_opt.z + rgb.cv_px;
             assert!((u - u_cam).abs() < 1e-9 && (v - v_cam).abs() < 1e-9);
         }
-        assert!((rgb.baseline_m - 0.02635).abs() < 1e-4, "{}", rgb.baseline_m);
+        assert!(
+            (rgb.baseline_m - 0.02635).abs() < 1e-4,
+            "{}",
+            rgb.baseline_m
+        );
     }
 
     #[test]

@@ -72,8 +72,10 @@ pub fn rasterize_texture(world: &World, occupancy: &[u8], g: &GridGeometry) -> V
             let mut sum = [0u32; 3];
             for sy in 0..SUB {
                 for sx in 0..SUB {
-                    let x = g.origin_m[0] + (col as f64 + (sx as f64 + 0.5) / SUB as f64) * g.resolution_m;
-                    let y = g.origin_m[1] + (row as f64 + (sy as f64 + 0.5) / SUB as f64) * g.resolution_m;
+                    let x = g.origin_m[0]
+                        + (col as f64 + (sx as f64 + 0.5) / SUB as f64) * g.resolution_m;
+                    let y = g.origin_m[1]
+                        + (row as f64 + (sy as f64 + 0.5) / SUB as f64) * g.resolution_m;
                     let c = world.floor_color(x, y);
                     for k in 0..3 {
                         sum[k] += c[k] as u32;
@@ -158,7 +160,7 @@ pub fn read_groundtruth_geometry(groundtruth_dir: &Path) -> Result<GridGeometry>
         .map(|v| v.trim().parse::<f64>())
         .collect::<std::result::Result<_, _>>()
         .map_err(|e| Error::file(&yaml_path, format!("origin: {e}")))?;
-    if origin.len() < 2 || !(resolution_m > 0.0) {
+    if origin.len() < 2 || resolution_m.is_nan() || resolution_m <= 0.0 {
         return Err(Error::file(&yaml_path, "bad origin or resolution"));
     }
     let png = groundtruth_dir.join("occupancy.png");

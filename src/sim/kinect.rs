@@ -53,7 +53,7 @@ impl Default for KinectConfig {
 }
 
 /// Number of azimuth bins per camera.
-const AZIMUTH_BINS: usize = 2048;
+const AZIMUTH_BINS: usize = 1024;
 
 /// One camera's per-pixel constants.
 pub struct CameraModel {
@@ -169,13 +169,15 @@ impl CameraModel {
     }
 }
 
-/// The floor colours rasterised at 1 cm, so a pixel's colour is one array read.
+/// The floor colours rasterised at 1 cm as palette indices (one byte per cell keeps the
+/// raster cache-friendly), so a pixel's colour is one array read.
 pub struct FloorRaster {
     origin_m: [f64; 2],
     width: usize,
     height: usize,
-    colors: Vec<Rgb>,
-    outside: Rgb,
+    indices: Vec<u8>,
+    /// Palette; the last entry is the outside colour.
+    palette: Vec<Rgb>,
 }
 
 impl FloorRaster {
@@ -188,33 +190,37 @@ impl FloorRaster {
         let origin_m = [x0 - Self::MARGIN_M, y0 - Self::MARGIN_M];
         let width = ((x1 - x0 + 2.0 * Self::MARGIN_M) / Self::CELL_M).ceil() as usize;
         let height = ((y1 - y0 + 2.0 * Self::MARGIN_M) / Self::CELL_M).ceil() as usize;
-        let mut colors = Vec::with_capacity(width * height);
+        let mut palette: Vec<Rgb> = world.floor.iter().flat_map(|r| r.colors).collect();
+        palette.push(world.outside_color);
+        let index_of = |c: Rgb| palette.iter().position(|&p| p == c).unwrap_or(0) as u8;
+        let mut indices = Vec::with_capacity(width * height);
         for r in 0..height {
             for c in 0..width {
-                colors.push(world.floor_color(
+                indices.push(index_of(world.floor_color(
                     origin_m[0] + (c as f64 + 0.5) * Self::CELL_M,
                     origin_m[1] + (r as f64 + 0.5) * Self::CELL_M,
-                ));
+                )));
             }
         }
         Self {
             origin_m,
             width,
             height,
-            colors,
-            outside: world.outside_color,
+            indices,
+            palette,
         }
     }
 
     #[inline]
     pub fn color(&self, x: f64, y: f64) -> Rgb {
-        let u = (x - self.origin_m[0]) / Self::CELL_M;
-        let v = (y - self.origin_m[1]) / Self::CELL_M;
+        // Multiplying by the reciprocal avoids two divisions per pixel.
+        let u = (x - self.origin_m[0]) * (1.0 / Self::CELL_M);
+        let v = (y - self.origin_m[1]) * (1.0 / Self::CELL_M);
         // `as usize` truncates toward zero and saturates negatives to 0: test the sign first.
         if u >= 0.0 && v >= 0.0 && (u as usize) < self.width && (v as usize) < self.height {
-            self.colors[v as usize * self.width + u as usize]
+            self.palette[self.indices[v as usize * self.width + u as usize] as usize]
         } else {
-            self.outside
+            self.palette[self.palette.len() - 1]
         }
     }
 }
@@ -242,7 +248,7 @@ pub fn render_disparity(
                 return p.floor_disparity;
             }
             let depth = floor_h.min(wall_h) * p.inv_horizontal as f64;
-            if !(depth <= config.max_depth_m) {
+            if depth.is_nan() || depth > config.max_depth_m {
                 return INVALID_DISPARITY;
             }
             if noise_scale == 0.0 {
@@ -259,7 +265,9 @@ pub fn render_disparity(
 
 /// The rounded 16-bit disparity of optical depth `depth_m`.
 fn disparity_code(cal: &KinectCalibration, depth_m: f64) -> u16 {
-    (cal.disparity_of_depth(depth_m).clamp(0.0, (INVALID_DISPARITY - 1) as f64) + 0.5) as u16
+    (cal.disparity_of_depth(depth_m)
+        .clamp(0.0, (INVALID_DISPARITY - 1) as f64)
+        + 0.5) as u16
 }
 
 /// Renders an RGB image (row-major RGB bytes) at `t_world_robot`.

@@ -18,8 +18,8 @@ pub mod sensors;
 pub mod world;
 
 use crate::dataset::ece276a::{Ece276aRecording, Kinect};
-use crate::error::{Error, Result, WithPath};
 use crate::dataset::ece276a::{disparity_png_path, rgb_png_path};
+use crate::error::{Error, Result, WithPath};
 use crate::maps::texture::{KINECT_HEIGHT, KINECT_WIDTH, KinectCalibration};
 use crate::outputs::atomic::OutputDir;
 use motion::{MotionConfig, Trajectory};
@@ -139,9 +139,8 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation> {
     let end = trajectory.end_s();
     let faces = world.faces();
     let mut time_rng = Rng::stream(seed, STREAM_TIMES, 0);
-    let unix = |times: &[f64]| -> Vec<f64> {
-        times.iter().map(|t| config.start_unix_s + t).collect()
-    };
+    let unix =
+        |times: &[f64]| -> Vec<f64> { times.iter().map(|t| config.start_unix_s + t).collect() };
 
     let enc_times = sensors::sample_times(
         0.0,
@@ -187,13 +186,8 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation> {
 
     let (disparity_times_s, rgb_times_s) = if config.kinect.enabled {
         let mut frame_times = |offset: f64| {
-            let mut times = sensors::sample_times(
-                offset,
-                end,
-                config.kinect.rate_hz,
-                0.002,
-                &mut time_rng,
-            );
+            let mut times =
+                sensors::sample_times(offset, end, config.kinect.rate_hz, 0.002, &mut time_rng);
             let keep: Vec<bool> = times
                 .iter()
                 .map(|_| !time_rng.chance(config.kinect.drop_probability))
@@ -366,7 +360,14 @@ fn write_kinect_images(root: &Path, sim: &Simulation) -> Result<()> {
                         } else {
                             let mut rng =
                                 Rng::stream(sim.config.seed, STREAM_DISPARITY, job.k as u64);
-                            let d = kinect::render_disparity(depth_camera, cal, faces, &pose, kc, &mut rng);
+                            let d = kinect::render_disparity(
+                                depth_camera,
+                                cal,
+                                faces,
+                                &pose,
+                                kc,
+                                &mut rng,
+                            );
                             let path = disparity_png_path(root, index, job.k);
                             write_png(&path, &pixels_disparity(d, &path)?)?;
                         }
@@ -405,7 +406,10 @@ fn pixels_disparity(pixels: Vec<u16>, path: &Path) -> Result<image::DynamicImage
 fn write_png(path: &Path, image: &image::DynamicImage) -> Result<()> {
     let mut bytes = Vec::new();
     image
-        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
         .with_path(path)?;
     std::fs::write(path, bytes).with_path(path)
 }
@@ -468,4 +472,3 @@ pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
     }
     Ok(())
 }
-

@@ -19,7 +19,13 @@ pub const HOKUYO_ANGLE_INCREMENT: f64 = 0.004_363_32;
 pub const HOKUYO_BEAMS: usize = 1081;
 
 /// Sample times: `start + k/rate + uniform(±jitter)`, strictly increasing, within `end`.
-pub fn sample_times(start_s: f64, end_s: f64, rate_hz: f64, jitter_s: f64, rng: &mut Rng) -> Vec<f64> {
+pub fn sample_times(
+    start_s: f64,
+    end_s: f64,
+    rate_hz: f64,
+    jitter_s: f64,
+    rng: &mut Rng,
+) -> Vec<f64> {
     let n = ((end_s - start_s) * rate_hz).floor() as usize + 1;
     let mut times = Vec::with_capacity(n);
     for k in 0..n {
@@ -287,7 +293,10 @@ mod tests {
             * METERS_PER_TICK;
         let truth = traj.at(*times.last().unwrap()).distance_m - traj.at(times[0]).distance_m;
         // 2 % per-reading noise averages out; quantisation carries over.
-        assert!((total - truth).abs() < 0.01 * truth + 0.01, "{total} vs {truth}");
+        assert!(
+            (total - truth).abs() < 0.01 * truth + 0.01,
+            "{total} vs {truth}"
+        );
     }
 
     #[test]

@@ -101,7 +101,11 @@ fn rect_walls(rect: Rect, gaps: &[(usize, f64, f64)], color: Rgb, walls: &mut Ve
                 let mut pb = *b;
                 pa[axis] = from;
                 pb[axis] = to;
-                walls.push(Wall { a: pa, b: pb, color });
+                walls.push(Wall {
+                    a: pa,
+                    b: pb,
+                    color,
+                });
             }
         };
         for (from, to) in cuts {
@@ -287,24 +291,30 @@ impl World {
 
 /// The first face hit by the ray `origin + t·(cos, sin)`, t > 0: (distance m, face index).
 pub fn cast_ray(faces: &[Face], origin: [f64; 2], cos: f64, sin: f64) -> Option<(f64, usize)> {
-    let mut best: Option<(f64, usize)> = None;
+    let mut best_t = f64::INFINITY;
+    let mut best_face = usize::MAX;
     for (i, f) in faces.iter().enumerate() {
-        // Solve origin + t·d = a + s·(b − a), s ∈ [0, 1], t > 0.
+        // Solve origin + t·d = a + s·(b − a), s ∈ [0, 1], t > 0, with one reciprocal.
         let ex = f.b[0] - f.a[0];
         let ey = f.b[1] - f.a[1];
         let denom = cos * ey - sin * ex;
         if denom.abs() < 1e-12 {
             continue;
         }
+        let inv = 1.0 / denom;
         let wx = f.a[0] - origin[0];
         let wy = f.a[1] - origin[1];
-        let t = (wx * ey - wy * ex) / denom;
-        let s = (wx * sin - wy * cos) / denom;
-        if t > 1e-9 && (0.0..=1.0).contains(&s) && best.is_none_or(|(bt, _)| t < bt) {
-            best = Some((t, i));
+        let t = (wx * ey - wy * ex) * inv;
+        if t <= 1e-9 || t >= best_t {
+            continue;
+        }
+        let s = (wx * sin - wy * cos) * inv;
+        if (0.0..=1.0).contains(&s) {
+            best_t = t;
+            best_face = i;
         }
     }
-    best
+    (best_face != usize::MAX).then_some((best_t, best_face))
 }
 
 /// Distance (m) from p to the segment a–b.
