@@ -94,7 +94,8 @@ fn same_seed_same_bytes() {
 
 #[test]
 fn streams_have_the_course_rates_and_shapes() {
-    let simulation = sim::simulate(&config(5, 20.0)).unwrap();
+    // Only time stamps for the Kinect: simulate() renders no images, so 40 s is cheap.
+    let simulation = sim::simulate(&config(5, 40.0)).unwrap();
     let rec = &simulation.recording;
     let rate = |t: &[f64]| (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
     assert!((rate(&rec.encoders.time_stamps) - 40.0).abs() < 0.5);
@@ -104,7 +105,7 @@ fn streams_have_the_course_rates_and_shapes() {
     assert!(hokuyo.ranges.iter().all(|r| r.len() == 1081));
     let kinect = rec.kinect.as_ref().unwrap();
     // 30 Hz nominal with 2 % dropped frames.
-    let disparity_rate = kinect.disparity_time_stamps.len() as f64 / 20.0;
+    let disparity_rate = kinect.disparity_time_stamps.len() as f64 / 40.0;
     assert!((27.0..30.5).contains(&disparity_rate), "{disparity_rate}");
     // Stationary first second: zero counts; the gyro shows its bias there.
     let t0 = rec.encoders.time_stamps[0];
@@ -128,6 +129,10 @@ fn streams_have_the_course_rates_and_shapes() {
     let all: Vec<f32> = hokuyo.ranges.iter().flatten().copied().collect();
     let dropouts = all.iter().filter(|&&r| r == 0.0).count() as f64 / all.len() as f64;
     assert!((0.003..0.008).contains(&dropouts), "{dropouts}");
+    let no_returns = all.iter().filter(|&&r| r > 30.0).count();
+    assert!(no_returns > 100, "{no_returns} beams through the open door");
+    let valid = all.iter().filter(|&&r| (0.1..=30.0).contains(&r)).count();
+    assert!(valid as f64 > 0.95 * all.len() as f64);
     // Wheel travel agrees with the true path length within slip.
     let m_per_tick = std::f64::consts::PI * 0.254 / 360.0;
     let ticks: f64 = rec
@@ -137,7 +142,7 @@ fn streams_have_the_course_rates_and_shapes() {
         .map(|c| c.iter().map(|&v| v as f64).sum::<f64>() / 4.0)
         .sum();
     let truth = simulation.trajectory.states.last().unwrap().distance_m;
-    assert!(truth > 8.0);
+    assert!(truth > 15.0);
     assert!(
         (ticks * m_per_tick - truth).abs() < 0.03 * truth,
         "{} vs {truth}",
@@ -184,4 +189,32 @@ fn bad_configuration_is_an_error() {
         .to_string();
     assert!(e.contains("refusing"), "{e}");
     assert!(tmp.path().join("precious.txt").exists());
+}
+
+#[test]
+fn cli_same_seed_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = tmp.path().join(name);
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_gridslam"))
+            .args([
+                "simulate",
+                "--seed",
+                "9",
+                "--duration",
+                "1.5",
+                "--world",
+                "office",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        files(&out)
+    };
+    let (a, b) = (run("a"), run("b"));
+    assert!(a.len() > 80, "{} files", a.len());
+    assert!(a == b, "two runs with the same seed differ");
 }
