@@ -171,7 +171,8 @@ pub struct TextureConfig {
     pub floor_height_m: f64,
     /// Points within this height of the floor count as floor (m).
     pub floor_tolerance_m: f64,
-    /// Depths below this are ignored (m).
+    /// Depths below this are ignored (m); above 0.311 m it also drops raw `d = 0`, which some
+    /// recordings use for "no measurement".
     pub min_depth_m: f64,
     /// Depths beyond this are ignored (m): far points are noisy and smear colours.
     pub max_depth_m: f64,
@@ -190,7 +191,7 @@ impl Default for TextureConfig {
         Self {
             floor_height_m: 0.0,
             floor_tolerance_m: 0.08,
-            min_depth_m: 0.3,
+            min_depth_m: 0.35,
             max_depth_m: 5.0,
             frame_stride: 5,
             pixel_stride: 2,
@@ -237,6 +238,16 @@ impl KinectFrames {
             }),
             rgb: frames(&kinect.rgb_time_stamps, &|k| rgb_png_path(root, index, k)),
         }
+    }
+
+    /// The frames of a loaded 2D dataset's Kinect streams (`crate::dataset::KinectFrames`,
+    /// the course layout).
+    pub fn from_dataset(frames: &crate::dataset::KinectFrames) -> KinectFrames {
+        let kinect = Kinect {
+            disparity_time_stamps: frames.disparity_time_stamps.clone(),
+            rgb_time_stamps: frames.rgb_time_stamps.clone(),
+        };
+        Self::course_layout(&frames.root, frames.index, &kinect)
     }
 
     /// The frames if the recording has images: `None` when there are no Kinect time stamps or
