@@ -37,7 +37,7 @@ pub enum YawSource {
 }
 
 /// Odometry settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct OdometryConfig {
     /// Wheel travel per encoder tick, m: π·0.254/360 = 0.0022166 (0.254 m wheels,
@@ -162,7 +162,11 @@ pub fn wheel_imu_trajectory(
 }
 
 /// The gyro bias `config` asks for (given, or estimated over the stationary start).
-pub fn estimate_gyro_bias(encoders: &Encoders, imu: &Imu, config: &OdometryConfig) -> Result<GyroBias> {
+pub fn estimate_gyro_bias(
+    encoders: &Encoders,
+    imu: &Imu,
+    config: &OdometryConfig,
+) -> Result<GyroBias> {
     config.validate()?;
     check_encoders(encoders)?;
     check_imu(imu)?;
@@ -471,10 +475,7 @@ impl<'a> WheelImu<'a> {
             1.0
         };
         self.poses[k - 1]
-            .advance(
-                self.travel_m[k] * fraction,
-                self.yaw_between(k, start, t),
-            )
+            .advance(self.travel_m[k] * fraction, self.yaw_between(k, start, t))
             .to_rigid()
     }
 }

@@ -7,10 +7,9 @@ use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::ScanToMap;
-use crate::outputs::atomic::{OutputDir, write_json};
-use crate::outputs::report::StageTimer;
+use crate::outputs::atomic::OutputDir;
+use crate::outputs::report::{RunReport, StageTimer, write_report};
 use crate::outputs::{mapfiles, plot, tum};
-use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// `--format` values.
@@ -50,7 +49,7 @@ pub struct RunArgs {
 /// Everything one run produced, as plain data (the demo and the tests read it).
 pub struct SlamRun {
     pub dataset_name: String,
-    /// Scan times (s): the stamps of every trajectory.
+    /// Scan time stamps as logged (s): the stamps of every trajectory file.
     pub times_s: Vec<f64>,
     /// `T_world_robot` from odometry at every scan.
     pub odometry: Vec<Rigid2>,
@@ -61,23 +60,6 @@ pub struct SlamRun {
     pub map_odometry: OccupancyGrid,
     pub map_icp: OccupancyGrid,
     pub report: RunReport,
-}
-
-/// `report.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct RunReport {
-    pub input: String,
-    pub format: String,
-    pub scans: usize,
-    /// Readings dropped as NaN/inf or outside [range_min, range_max).
-    pub invalid_readings: usize,
-    /// Readings at the sensor's maximum range ("no return").
-    pub max_range_readings: usize,
-    /// Scans whose ICP result was implausible, replaced by the odometry increment.
-    pub icp_fallbacks: usize,
-    /// Per-stage wall seconds, in pipeline order.
-    pub stages: serde_json::Map<String, serde_json::Value>,
-    pub total_seconds: f64,
 }
 
 /// Runs the `run` subcommand.
@@ -96,8 +78,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let out = OutputDir::create(&args.out)?;
     match format {
         DatasetFormat::Carmen => {
-            let timer = StageTimer::start();
-            let data = dataset::carmen::load_carmen(&args.input, &config.carmen)?;
+            let mut timer = StageTimer::new();
+            let data = timer.time("load", || dataset::load_carmen_with(&args.input, &config.dataset))?;
             process_dataset(data, &config, out.path(), timer, !args.quiet)?;
         }
         DatasetFormat::Ece276a => {
@@ -106,8 +88,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 None => dataset::ece276a::find_indices(&args.input)?,
             };
             for n in indices {
-                let timer = StageTimer::start();
-                let data = dataset::load_ece276a(&args.input, n)?;
+                let mut timer = StageTimer::new();
+                let data = timer.time("load", || dataset::load_ece276a_with(&args.input, n, &config.dataset))?;
                 let dir = out.file(&n.to_string());
                 std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 process_dataset(data, &config, &dir, timer, !args.quiet)?;
@@ -123,24 +105,22 @@ pub fn run(args: &RunArgs) -> Result<()> {
 
 /// Runs every stage on one dataset and writes its outputs into `dir`.
 pub fn process_dataset(data: Dataset2d, config: &Config, dir: &Path, mut timer: StageTimer, progress: bool) -> Result<SlamRun> {
-    timer.lap("load");
-    let run = slam(&data, config, &mut timer, progress)?;
-    write_outputs(&run, dir)?;
-    timer.lap("outputs");
-    let mut run = run;
-    run.report.stages = timer.stages_json();
-    run.report.total_seconds = timer.total_seconds();
-    write_json(&dir.join("report.json"), &run.report)?;
+    let mut run = slam(&data, config, &mut timer, progress)?;
+    timer.time("outputs", || write_outputs(&run, dir))?;
+    let (stages, total_seconds) = timer.finish();
+    run.report.stages = stages;
+    run.report.total_seconds = total_seconds;
+    write_report(&dir.join("report.json"), &run.report)?;
     Ok(run)
 }
 
 /// The SLAM stages proper, no file output.
 pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress: bool) -> Result<SlamRun> {
-    let times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
-    let odometry = crate::odometry::poses_at(&data.odometry, &times_s, &config.odometry)
-        .map_err(|e| e.in_file(&data.path))?;
-    timer.lap("odometry");
+    let times_s: Vec<f64> = data.scans.iter().map(|s| s.logged_time_s).collect();
+    let sync_times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
+    let odometry = timer.time("odometry", || crate::odometry::poses_at(&data.odometry, &sync_times_s, &config.odometry))?;
 
+    timer.start("scan_points");
     let mut invalid_readings = 0;
     let mut max_range_readings = 0;
     let scans_robot: Vec<Vec<Point<2>>> = data
@@ -148,36 +128,36 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer, progress:
         .iter()
         .map(|scan| {
             let pts = scan.points_robot(&data.t_robot_lidar);
-            invalid_readings += pts.invalid;
-            max_range_readings += pts.max_range;
-            pts.points
+            invalid_readings += pts.n_invalid;
+            max_range_readings += pts.n_max_range;
+            pts.points_robot
         })
         .collect();
-    timer.lap("scan_points");
 
+    timer.start("matching");
     let (icp, icp_fallbacks) = match_scans(&scans_robot, &odometry, config, progress);
-    timer.lap("matching");
 
+    timer.start("maps");
     let sensor_robot = data.t_robot_lidar.translation;
     let (map_odometry, map_icp) = std::thread::scope(|s| {
         let odo = s.spawn(|| build_map(&scans_robot, &odometry, sensor_robot, &config.mapping));
         let icp_map = build_map(&scans_robot, &icp, sensor_robot, &config.mapping);
         (odo.join().expect("map thread panicked"), icp_map)
     });
-    timer.lap("maps");
+    timer.stop();
 
+    let mut report = RunReport {
+        input: data.path.display().to_string(),
+        format: serde_json::to_value(data.format).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
+        scans: data.scans.len(),
+        invalid_readings,
+        icp_fallbacks,
+        ..RunReport::default()
+    };
+    report.extra.insert("max_range_readings".into(), max_range_readings.into());
     Ok(SlamRun {
         dataset_name: data.name.clone(),
-        report: RunReport {
-            input: data.path.display().to_string(),
-            format: data.format.name().to_string(),
-            scans: data.scans.len(),
-            invalid_readings,
-            max_range_readings,
-            icp_fallbacks,
-            stages: Default::default(),
-            total_seconds: 0.0,
-        },
+        report,
         times_s,
         odometry,
         icp,
