@@ -25,6 +25,8 @@ enum Command {
     Eval(gridslam::eval::EvalArgs),
     /// Write a simulated ECE 276A dataset with ground truth.
     Simulate(gridslam::sim::SimulateArgs),
+    /// Simulate a dataset, run 2D SLAM on it and score the result against the ground truth.
+    Demo(gridslam::sim::demo::DemoArgs),
 }
 
 fn main() {
@@ -35,6 +37,7 @@ fn main() {
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
         Command::Eval(args) => gridslam::eval::run_eval(args),
         Command::Simulate(args) => gridslam::sim::run_simulate(args),
+        Command::Demo(args) => gridslam::sim::demo::run_demo(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -10,6 +10,7 @@
 //! Time: every stream samples the true motion at its own jittered times; stamps are unix
 //! seconds `start_unix_s + t`. The robot stands still for the first second (encoders read 0).
 
+pub mod demo;
 pub mod groundtruth;
 pub mod kinect;
 pub mod motion;

@@ -1,0 +1,233 @@
+//! `gridslam demo [--out outputs/demo] [--json]`: simulate a dataset, run the 2D pipeline on
+//! it, and score the result against the simulator's ground truth.
+//!
+//! Layout: `OUT/dataset/` (the simulated ECE 276A folder with `groundtruth/`), `OUT/run/` (the
+//! pipeline's outputs for dataset 20, plus `texture_odometry.png` / `texture_icp.png` /
+//! `texture_optimized.png` when the pipeline did not write them).
+//!
+//! Scores: ATE RMSE (m, after rigid alignment, `eval::ate`) of each trajectory against
+//! `groundtruth/trajectory.tum`; map IoU (`eval::map`) of the best map (optimised if the
+//! pipeline produced one, else ICP) against `groundtruth/occupancy.png`; texture error
+//! ([`crate::maps::texture::compare_textures`], mean absolute RGB error 0–255) of that map's
+//! texture against `groundtruth/texture.png`. The map frame is the robot's first pose, which
+//! the simulator puts at the world origin, so the texture needs no alignment.
+
+use crate::config::Config;
+use crate::error::{Error, Result, WithPath};
+use crate::eval::{ate, map::CellMap};
+use crate::geometry::Rigid2;
+use crate::maps::OccupancyGrid;
+use crate::maps::texture::{self, GridGeometry, KinectFrames, TextureConfig};
+use crate::outputs::atomic::OutputDir;
+use crate::outputs::report::StageTimer;
+use crate::outputs::tum::{StampedPose, read_tum};
+use crate::sim::{self, SimConfig, groundtruth};
+use std::path::{Path, PathBuf};
+
+/// `gridslam demo`.
+#[derive(clap::Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder (replaced if it is an earlier demo).
+    #[arg(long, default_value = "outputs/demo")]
+    pub out: PathBuf,
+    /// Print one JSON object: ate_odometry_m, ate_icp_m, ate_optimized_m, iou_occupied,
+    /// iou_free, texture_error, seconds.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The demo's scores (the `--json` keys).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DemoReport {
+    pub ate_odometry_m: f64,
+    pub ate_icp_m: f64,
+    /// `None` (JSON null) while the pipeline produces no optimised trajectory.
+    pub ate_optimized_m: Option<f64>,
+    pub iou_occupied: f64,
+    pub iou_free: f64,
+    pub texture_error: f64,
+    pub seconds: f64,
+}
+
+fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
+    times_s
+        .iter()
+        .zip(poses)
+        .map(|(&time_s, p)| StampedPose {
+            time_s,
+            pose: p.to_rigid3(),
+        })
+        .collect()
+}
+
+/// `T_world_robot` at time `t` from poses at `times_s`, linearly interpolated, clamped at the
+/// ends.
+fn interpolate(times_s: &[f64], poses: &[Rigid2], t: f64) -> Rigid2 {
+    let i = times_s.partition_point(|&x| x < t);
+    if i == 0 {
+        return poses[0];
+    }
+    if i >= times_s.len() {
+        return poses[poses.len() - 1];
+    }
+    let span = times_s[i] - times_s[i - 1];
+    let s = if span > 0.0 {
+        (t - times_s[i - 1]) / span
+    } else {
+        1.0
+    };
+    poses[i - 1].interpolate(&poses[i], s)
+}
+
+/// Builds and writes `texture_{name}.png` masked by `grid`'s free cells; returns the texture
+/// error against the ground truth.
+fn texture_for(
+    name: &str,
+    frames: &KinectFrames,
+    times_s: &[f64],
+    poses: &[Rigid2],
+    grid: &OccupancyGrid,
+    run_dir: &Path,
+    gt_dir: &Path,
+) -> Result<f64> {
+    let path = run_dir.join(format!("texture_{name}.png"));
+    if !path.exists() {
+        let map = texture::build_texture(
+            frames,
+            |t| interpolate(times_s, poses, t),
+            grid,
+            &TextureConfig::default(),
+        )?;
+        texture::write_texture_png(&path, &map, Some(grid))?;
+    }
+    groundtruth::groundtruth_texture_error(&path, GridGeometry::of(grid), gt_dir)
+}
+
+/// Runs `gridslam demo`.
+pub fn run_demo(args: &DemoArgs) -> Result<()> {
+    let started = std::time::Instant::now();
+    if args.out.exists()
+        && std::fs::read_dir(&args.out)
+            .with_path(&args.out)?
+            .next()
+            .is_some()
+        && !args
+            .out
+            .join("dataset/groundtruth/trajectory.tum")
+            .is_file()
+    {
+        return Err(Error::file(
+            &args.out,
+            "exists and is not an earlier demo; refusing to replace it",
+        ));
+    }
+    let out = OutputDir::create(&args.out)?;
+    let sim_config = SimConfig::default();
+    let simulation = sim::simulate(&sim_config)?;
+    let dataset_dir = out.file("dataset");
+    sim::write_simulation(&dataset_dir, &simulation)?;
+    let gt_dir = dataset_dir.join("groundtruth");
+    let simulate_s = started.elapsed().as_secs_f64();
+
+    let index = sim_config.index;
+    let config = Config::default();
+    let data = crate::dataset::load_ece276a_with(&dataset_dir, index, &config.dataset)?;
+    let kinect = data.kinect.clone();
+    let run_dir = out.file("run");
+    std::fs::create_dir_all(&run_dir).with_path(&run_dir)?;
+    let run =
+        crate::pipeline::run2d::process_dataset(data, &config, &run_dir, StageTimer::new(), false)?;
+    let run_s = started.elapsed().as_secs_f64() - simulate_s;
+
+    let gt = read_tum(&gt_dir.join("trajectory.tum"))?;
+    let ate_of = |poses: &[Rigid2]| ate::evaluate(&gt, &stamped(&run.times_s, poses)).ate_rmse_m;
+    let ate_odometry_m = ate_of(&run.odometry);
+    let ate_icp_m = ate_of(&run.icp);
+    // The best map and trajectory: the optimised ones once the pipeline has them.
+    let (best_name, best_poses, best_map) = ("icp", &run.icp, &run.map_icp);
+    let map_report = crate::eval::map::evaluate(
+        &CellMap::read_png(&gt_dir.join("occupancy.png"))?,
+        &CellMap::from_grid(best_map),
+    );
+    let frames = kinect
+        .as_ref()
+        .map(KinectFrames::from_dataset)
+        .ok_or_else(|| Error::file(&dataset_dir, "the simulated dataset has no Kinect frames"))?;
+    texture_for(
+        "odometry",
+        &frames,
+        &run.times_s,
+        &run.odometry,
+        &run.map_odometry,
+        &run_dir,
+        &gt_dir,
+    )?;
+    let texture_error = texture_for(
+        best_name,
+        &frames,
+        &run.times_s,
+        best_poses,
+        best_map,
+        &run_dir,
+        &gt_dir,
+    )?;
+    let target = out.commit()?;
+    let report = DemoReport {
+        ate_odometry_m,
+        ate_icp_m,
+        ate_optimized_m: None,
+        iou_occupied: map_report.iou_occupied,
+        iou_free: map_report.iou_free,
+        texture_error,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report).map_err(Error::msg)?);
+    } else {
+        let fmt = |v: Option<f64>| {
+            v.map_or("n/a (no optimised trajectory yet)".into(), |v| {
+                format!("{v:.3} m")
+            })
+        };
+        println!(
+            "simulated {:.0} s of robot time ({:.1} s), ran the pipeline ({:.1} s)",
+            sim_config.duration_s, simulate_s, run_s
+        );
+        println!("ATE odometry   {:.3} m", report.ate_odometry_m);
+        println!("ATE ICP        {:.3} m", report.ate_icp_m);
+        println!("ATE optimised  {}", fmt(report.ate_optimized_m));
+        println!(
+            "map IoU ({best_name}): occupied {:.3}, free {:.3}",
+            report.iou_occupied, report.iou_free
+        );
+        println!(
+            "texture error ({best_name}): {:.2} (mean |ΔRGB|, 0–255)",
+            report.texture_error
+        );
+        println!(
+            "pictures: {}/run/ (map_*.png, trajectories.png, texture_*.png); ground truth: {}/dataset/groundtruth/",
+            target.display(),
+            target.display()
+        );
+        println!("total {:.1} s", report.seconds);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_clamps_and_blends() {
+        let times = [1.0, 2.0];
+        let poses = [
+            Rigid2::from_xy_yaw(0.0, 0.0, 0.0),
+            Rigid2::from_xy_yaw(2.0, 0.0, 0.2),
+        ];
+        assert_eq!(interpolate(&times, &poses, 0.0), poses[0]);
+        assert_eq!(interpolate(&times, &poses, 3.0), poses[1]);
+        let mid = interpolate(&times, &poses, 1.5);
+        assert!((mid.x() - 1.0).abs() < 1e-12 && (mid.yaw() - 0.1).abs() < 1e-12);
+    }
+}
