@@ -2,13 +2,32 @@
 //! complete ECE 276A dataset (`../shared/docs/DATASETS.md` §1) plus ground truth.
 //!
 //! `gridslam simulate --out DIR [--seed N] [--duration SECONDS] [--world NAME]` writes
-//! `DIR/data/{Encoders,Hokuyo,Imu,Kinect}{N}.npz`, `DIR/dataRGBD/Disparity{N}/…`,
-//! `DIR/dataRGBD/RGB{N}/…` and `DIR/groundtruth/` (see [`groundtruth`]). Same configuration
-//! and seed ⇒ the same bytes: all noise comes from [`rng::Rng`] streams keyed by
-//! (seed, sensor, frame), images are rendered per frame independently of thread scheduling.
+//! `DIR/data/{Encoders,Hokuyo,Imu,Kinect}{N}.npz` (through `dataset::ece276a::write_recording`),
+//! `DIR/dataRGBD/Disparity{N}/disparity{N}_{k}.png` (16-bit), `DIR/dataRGBD/RGB{N}/rgb{N}_{k}.png`
+//! (8-bit RGB) and `DIR/groundtruth/` (see [`groundtruth`]). Same configuration and seed ⇒ the
+//! same bytes: all noise comes from [`rng::Rng`] streams keyed by (seed, sensor, frame), and
+//! each image is rendered from its own stream, independent of thread scheduling.
 //!
-//! Time: every stream samples the true motion at its own jittered times; stamps are unix
-//! seconds `start_unix_s + t`. The robot stands still for the first second (encoders read 0).
+//! - World ([`world`]): built-in `office` (default; 13 m × 9 m, ring corridor around two rooms
+//!   with doors, cabinets, pillars, an open outside door, a different two-colour tile checker
+//!   per corridor side and room) or `hall`. Walls are vertical segments, boxes solid.
+//! - Motion ([`motion::MotionConfig`]): still for 1 s, then turn-in-place + drive through the
+//!   waypoints at ≤ 0.6 m/s, ≤ 0.8 rad/s; the default 75 s closes the 32 m loop at ≈ 68 s
+//!   and drives 4 m past the start.
+//! - Encoders ([`sensors::EncoderConfig`]): 40 Hz, integer ticks (0.0022166 m/tick) with the
+//!   fraction carried over, skid-steer effective track 0.45 m, 2 % per-reading slip noise and
+//!   rare slip events (+50 %).
+//! - IMU ([`sensors::ImuConfig`]): 100 Hz, yaw-rate bias +0.002 rad/s with a slow random walk,
+//!   0.01 rad/s noise; accelerations in g.
+//! - Hokuyo ([`sensors::HokuyoConfig`]): 40 Hz, 1081 beams over 270° from 0.133 m ahead of the
+//!   centre, σ = 0.01 m (0.017 m beyond 10 m), 0.5 % dropouts (0 m), 65.533 m where nothing is
+//!   within 30 m (through the open door).
+//! - Kinect ([`KinectConfig`]): disparity and RGB streams at 30 Hz (RGB 11 ms behind), 2 %
+//!   dropped frames, 640×480, rendered through the inverse of the course models
+//!   ([`kinect`]); disparity noise and RGB noise are off by default (they make the PNGs 10–40×
+//!   larger and slower) and configurable.
+//! - Time: each stream samples the true motion at its own jittered times (±1–2 ms); stamps are
+//!   unix seconds `start_unix_s + t`.
 
 pub mod demo;
 pub mod groundtruth;
