@@ -47,13 +47,16 @@ pub struct World {
     pub name: String,
     /// The building's inside (m): cells here that are not walls or boxes are free space.
     pub interior: Rect,
+    /// Wall segments.
     pub walls: Vec<Wall>,
+    /// Solid obstacles.
     pub boxes: Vec<BoxObstacle>,
+    /// Painted floor regions, first match wins.
     pub floor: Vec<FloorRegion>,
     /// Floor colour outside every region (outdoors, seen through the open door).
     pub outside_color: Rgb,
-    /// The route: the robot starts at the first waypoint facing the second one... see
-    /// [`crate::sim::motion`]; waypoints[0] must be the origin.
+    /// The route, followed in order by [`crate::sim::motion`]; the robot starts at
+    /// `waypoints[0]` (the origin) facing +x.
     pub waypoints: Vec<[f64; 2]>,
 }
 
