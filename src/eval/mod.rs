@@ -3,6 +3,7 @@
 //! `gridslam eval` subcommands.
 
 pub mod ate;
+pub mod kitti;
 pub mod map;
 pub mod relations;
 
@@ -65,6 +66,8 @@ pub enum EvalCommand {
     /// IoU of occupied and of free cells between a ground-truth and an estimated map PNG
     /// (same cell size assumed; aligned by the integer cell offset of best occupied overlap).
     Map(MapArgs),
+    /// The official KITTI odometry metric (t_rel %, r_rel deg/100 m) plus per-frame errors.
+    Kitti(kitti::EvalKittiArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -108,6 +111,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         EvalCommand::Relations(a) => run_relations(a),
         EvalCommand::Ate(a) => run_ate(a),
         EvalCommand::Map(a) => run_map(a),
+        EvalCommand::Kitti(a) => kitti::run_eval_kitti(a),
     }
 }
 

@@ -3,6 +3,7 @@
 pub mod atomic;
 pub mod mapfiles;
 pub mod plot;
+pub mod ply;
 pub mod progress;
 pub mod report;
 pub mod tum;
