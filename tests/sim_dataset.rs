@@ -218,3 +218,32 @@ fn cli_same_seed_same_bytes() {
     assert!(a.len() > 80, "{} files", a.len());
     assert!(a == b, "two runs with the same seed differ");
 }
+
+#[test]
+fn config_file_then_flags() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("sim.toml");
+    std::fs::write(
+        &path,
+        "seed = 4\nduration_s = 10.0\n[hokuyo]\nrange_noise_m = 0.03\n",
+    )
+    .unwrap();
+    let args = |seed: Option<u64>| sim::SimulateArgs {
+        out: tmp.path().join("out"),
+        seed,
+        duration: None,
+        world: None,
+        config: Some(path.clone()),
+        json: false,
+    };
+    let c = sim::config_from_args(&args(None)).unwrap();
+    assert_eq!(
+        (c.seed, c.duration_s, c.hokuyo.range_noise_m),
+        (4, 10.0, 0.03)
+    );
+    assert_eq!(c.imu, SimConfig::default().imu);
+    assert_eq!(sim::config_from_args(&args(Some(5))).unwrap().seed, 5);
+    std::fs::write(&path, "[hokuyo]\nrange_noise = 0.03\n").unwrap();
+    let e = sim::config_from_args(&args(None)).unwrap_err().to_string();
+    assert!(e.contains("sim.toml") && e.contains("range_noise"), "{e}");
+}

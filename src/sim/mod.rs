@@ -440,29 +440,49 @@ pub struct SimulateArgs {
     /// Output folder (the dataset root).
     #[arg(long)]
     pub out: PathBuf,
-    /// Seed of all noise.
-    #[arg(long, default_value_t = SimConfig::default().seed)]
-    pub seed: u64,
-    /// Recorded robot time (s).
-    #[arg(long, default_value_t = SimConfig::default().duration_s)]
-    pub duration: f64,
+    /// Seed of all noise [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Recorded robot time (s) [default: 75, one loop plus 4 m].
+    #[arg(long)]
+    pub duration: Option<f64>,
     /// World: office (default) or hall.
-    #[arg(long, default_value = "office")]
-    pub world: String,
+    #[arg(long)]
+    pub world: Option<String>,
+    /// TOML file overriding any subset of the simulator settings ([`SimConfig`]: noise,
+    /// rates, motion); --seed, --duration and --world override it in turn.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
 }
 
+/// The simulator settings of `gridslam simulate`: defaults, then `--config`, then the flags.
+pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_path(path)?;
+            toml::from_str::<SimConfig>(&text).map_err(|e| Error::file(path, e.message()))?
+        }
+        None => SimConfig::default(),
+    };
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    if let Some(duration) = args.duration {
+        config.duration_s = duration;
+    }
+    if let Some(world) = &args.world {
+        config.world = world.clone();
+    }
+    Ok(config)
+}
+
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
     let started = std::time::Instant::now();
-    let config = SimConfig {
-        seed: args.seed,
-        duration_s: args.duration,
-        world: args.world.clone(),
-        ..SimConfig::default()
-    };
+    let config = config_from_args(args)?;
     let sim = simulate(&config)?;
     let summary = write_simulation(&args.out, &sim)?;
     let seconds = started.elapsed().as_secs_f64();
