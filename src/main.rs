@@ -27,6 +27,10 @@ enum Command {
     Eval(gridslam::eval::EvalArgs),
     /// Optimise a g2o pose graph (SE(2) or SE(3)).
     Posegraph(gridslam::graph::PosegraphArgs),
+    /// Write a simulated ECE 276A dataset with ground truth.
+    Simulate(gridslam::sim::SimulateArgs),
+    /// Simulate a dataset, run 2D SLAM on it and score the result against the ground truth.
+    Demo(gridslam::sim::demo::DemoArgs),
 }
 
 fn main() {
@@ -38,6 +42,8 @@ fn main() {
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
         Command::Eval(args) => gridslam::eval::run_eval(args),
         Command::Posegraph(args) => gridslam::graph::run_posegraph(args),
+        Command::Simulate(args) => gridslam::sim::run_simulate(args),
+        Command::Demo(args) => gridslam::sim::demo::run_demo(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -3,5 +3,6 @@
 pub mod bev;
 pub mod bresenham;
 pub mod occupancy;
+pub mod texture;
 
 pub use occupancy::{MappingConfig, OccupancyGrid, build_map};
