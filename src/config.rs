@@ -17,7 +17,9 @@ pub struct Config {
     pub dataset: crate::dataset::DatasetConfig,
     pub odometry: crate::odometry::OdometryConfig,
     pub matching: ScanToMapParams,
+    pub loop_closure: crate::pipeline::loop_closing::LoopClosureConfig,
     pub mapping: MappingConfig,
+    pub texture: crate::maps::texture::TextureConfig,
 }
 
 impl Config {
@@ -40,7 +42,12 @@ impl Config {
         section(&mut out, "odometry", &self.odometry);
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
+        section(&mut out, "loop_closure", &self.loop_closure);
+        section(&mut out, "loop_closure.candidates", &self.loop_closure.candidates);
+        section(&mut out, "loop_closure.optimizer", &self.loop_closure.optimizer);
         section(&mut out, "mapping", &self.mapping);
+        section(&mut out, "texture", &self.texture);
+        section(&mut out, "texture.calibration", &self.texture.calibration);
         out
     }
 }

@@ -265,8 +265,9 @@ fn relative_to_first(odom: &[Rigid2]) -> Vec<Rigid2> {
         .collect()
 }
 
-/// Linear interpolation of logged poses (wrapped yaw); holds the ends.
-fn interpolate_pose(time_s: &[f64], poses: &[Rigid2], t: f64) -> Rigid2 {
+/// `T_world_robot` at time `t` (s) from poses at non-decreasing `time_s`: linear in x, y and
+/// the wrapped yaw; holds the first/last pose outside the span.
+pub fn interpolate_pose(time_s: &[f64], poses: &[Rigid2], t: f64) -> Rigid2 {
     let n = time_s.len();
     if t <= time_s[0] {
         return poses[0];

@@ -32,7 +32,7 @@ pub enum Method {
 }
 
 /// Optimiser settings.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct OptimizerConfig {
     /// Gauss-Newton or Levenberg-Marquardt.

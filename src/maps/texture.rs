@@ -34,7 +34,7 @@ pub const KINECT_HEIGHT: usize = 480;
 pub const INVALID_DISPARITY: u16 = 2047;
 
 /// The course's Kinect calibration (DATASETS.md §1). `Default` holds the course values.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct KinectCalibration {
     /// Depth camera position in the body frame (m).
@@ -45,15 +45,17 @@ pub struct KinectCalibration {
     pub pitch_rad: f64,
     /// Camera yaw about body z (rad).
     pub yaw_rad: f64,
-    /// Depth camera focal lengths (pixels).
+    /// Depth camera focal length along columns (pixels).
     pub fx_px: f64,
+    /// Depth camera focal length along rows (pixels).
     pub fy_px: f64,
     /// Depth camera principal point, column (pixels).
     pub cu_px: f64,
     /// Depth camera principal point, row (pixels).
     pub cv_px: f64,
-    /// `dd = disparity_scale·d + disparity_offset`.
+    /// `dd = disparity_scale·d + disparity_offset`: the scale.
     pub disparity_scale: f64,
+    /// ... and the offset.
     pub disparity_offset: f64,
     /// `depth = depth_numerator_m / dd` (m).
     pub depth_numerator_m: f64,
@@ -164,7 +166,7 @@ impl KinectCalibration {
 }
 
 /// Settings of the texture stage.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct TextureConfig {
     /// Height of the floor in the body frame (m).

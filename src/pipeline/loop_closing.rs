@@ -2,10 +2,16 @@
 //! proximity, from `graph::loop_closure`), verify each by ICP against a local submap, and keep
 //! only those that pass as robust-kernel edges of the pose graph.
 
+use crate::error::Result;
 use crate::geometry::{Point, Rigid2};
+use crate::graph::loop_closure::{CandidateKind, LoopClosureConfig as CandidateConfig, loop_closure_candidates, positions};
+use crate::graph::{Edge, Kernel, OptimizerConfig, PoseGraph, Se2, optimize};
 use crate::matching::icp::{IcpParams, KdTarget, RobustKernel, align};
 use crate::matching::voxel::voxel_downsample;
+use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::time::Instant;
 
 /// Loop-closure parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
@@ -17,14 +23,6 @@ pub struct LoopClosureConfig {
     pub keyframe_translation_m: f64,
     /// ... or this much turned (rad); scans in between follow their keyframe rigidly.
     pub keyframe_rotation_rad: f64,
-    /// Fixed-interval closures: every K keyframes, against the keyframe K back (0 = off).
-    pub fixed_interval_k: usize,
-    /// Proximity closures: keyframes within this distance (m) ...
-    pub proximity_radius_m: f64,
-    /// ... and more than this many keyframes apart.
-    pub proximity_min_separation: usize,
-    /// At most this many proximity candidates per keyframe (nearest first).
-    pub proximity_max_per_keyframe: usize,
     /// The submap a candidate is matched against: this many keyframes either side of the target.
     pub submap_half_width: usize,
     /// Voxel size (m) of submaps and sources.
@@ -53,6 +51,10 @@ pub struct LoopClosureConfig {
     pub closure_kernel_width: f64,
     /// Candidate search + verification + optimisation rounds (poses improve each round).
     pub rounds: usize,
+    /// Where candidates come from (indices count keyframes).
+    pub candidates: CandidateConfig,
+    /// The optimiser.
+    pub optimizer: OptimizerConfig,
 }
 
 impl Default for LoopClosureConfig {
@@ -61,10 +63,6 @@ impl Default for LoopClosureConfig {
             enabled: true,
             keyframe_translation_m: 0.3,
             keyframe_rotation_rad: 0.2,
-            fixed_interval_k: 10,
-            proximity_radius_m: 2.0,
-            proximity_min_separation: 30,
-            proximity_max_per_keyframe: 2,
             submap_half_width: 4,
             voxel_m: 0.05,
             coarse_gate_m: 1.0,
@@ -79,6 +77,13 @@ impl Default for LoopClosureConfig {
             closure_sigma_rad: 0.01,
             closure_kernel_width: 3.0,
             rounds: 3,
+            candidates: CandidateConfig {
+                interval: 10,
+                radius_m: 2.0,
+                min_index_gap: 30,
+                max_per_pose: 2,
+            },
+            optimizer: OptimizerConfig::default(),
         }
     }
 }
@@ -190,4 +195,163 @@ pub fn propagate_to_scans(icp_poses: &[Rigid2], keyframe_scans: &[usize], keyfra
         out.push(keyframe_optimized[k].compose(&offset));
     }
     out
+}
+
+/// Counts of one kind of loop closure.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ClosureCounts {
+    pub tried: usize,
+    pub accepted: usize,
+    pub rejected: usize,
+}
+
+impl ClosureCounts {
+    fn add(&mut self, accepted: bool) {
+        self.tried += 1;
+        if accepted {
+            self.accepted += 1;
+        } else {
+            self.rejected += 1;
+        }
+    }
+}
+
+/// `report.json`'s `loop_closures`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct LoopClosureReport {
+    pub tried: usize,
+    pub accepted: usize,
+    pub rejected: usize,
+    pub fixed_interval: ClosureCounts,
+    pub proximity: ClosureCounts,
+    /// g2o χ² of the graph (all verified edges) at the ICP estimate, and after optimising.
+    pub chi2_before: f64,
+    pub chi2_after: f64,
+    pub keyframes: usize,
+    pub optimization_seconds: f64,
+    pub seconds: f64,
+}
+
+/// A loop closure as drawn and recorded: keyframe scan indices and whether it was accepted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosureAttempt {
+    pub older_scan: usize,
+    pub newer_scan: usize,
+    pub kind: CandidateKind,
+    pub accepted: bool,
+}
+
+/// The back-end's output.
+pub struct LoopClosing {
+    /// `T_world_robot` of every scan after optimisation.
+    pub optimized: Vec<Rigid2>,
+    /// The final graph over keyframes (for `posegraph.g2o`).
+    pub graph: PoseGraph<Se2>,
+    pub attempts: Vec<ClosureAttempt>,
+    pub report: LoopClosureReport,
+}
+
+fn information(sigma_m: f64, sigma_rad: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        1.0 / (sigma_m * sigma_m),
+        1.0 / (sigma_m * sigma_m),
+        1.0 / (sigma_rad * sigma_rad),
+    ))
+}
+
+/// Builds the keyframe pose graph from the ICP track, adds ICP-verified fixed-interval and
+/// proximity closures, optimises, and carries the result to every scan.
+pub fn close_loops(scans_robot: &[Vec<Point<2>>], icp_poses: &[Rigid2], config: &LoopClosureConfig) -> Result<LoopClosing> {
+    let started = Instant::now();
+    let keyframe_scans = select_keyframes(icp_poses, config);
+    let icp_keyframes: Vec<Rigid2> = keyframe_scans.iter().map(|&i| icp_poses[i]).collect();
+    let mut graph = PoseGraph::<Se2>::new();
+    for pose in &icp_keyframes {
+        graph.add_pose(*pose);
+    }
+    let odometry_information = information(config.odometry_sigma_m, config.odometry_sigma_rad);
+    for k in 1..icp_keyframes.len() {
+        let measurement = icp_keyframes[k - 1].between(&icp_keyframes[k]);
+        graph.add_edge(Edge::new(k - 1, k, measurement, odometry_information));
+    }
+    let closure_information = information(config.closure_sigma_m, config.closure_sigma_rad);
+    let kernel = Kernel::Cauchy {
+        scale: config.closure_kernel_width,
+    };
+    let mut report = LoopClosureReport {
+        keyframes: keyframe_scans.len(),
+        ..LoopClosureReport::default()
+    };
+    let mut attempts = Vec::new();
+    let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut chi2_before = None;
+    for _ in 0..config.rounds.max(1) {
+        let candidates: Vec<_> = loop_closure_candidates(&positions(&graph.poses), &config.candidates)
+            .into_iter()
+            .filter(|c| tried.insert((c.older, c.newer)))
+            .collect();
+        if candidates.is_empty() {
+            break;
+        }
+        let verified = verify_all(scans_robot, &keyframe_scans, &graph.poses, &candidates, config);
+        for (candidate, closure) in candidates.iter().zip(&verified) {
+            match candidate.kind {
+                CandidateKind::Interval => report.fixed_interval.add(closure.is_some()),
+                CandidateKind::Proximity => report.proximity.add(closure.is_some()),
+            }
+            attempts.push(ClosureAttempt {
+                older_scan: keyframe_scans[candidate.older],
+                newer_scan: keyframe_scans[candidate.newer],
+                kind: candidate.kind,
+                accepted: closure.is_some(),
+            });
+            if let Some(c) = closure {
+                let mut edge = Edge::new(c.from, c.to, c.t_from_to, closure_information);
+                edge.kernel = Some(kernel);
+                graph.add_edge(edge);
+            }
+        }
+        if chi2_before.is_none() {
+            // χ² at the ICP estimate, over the graph as first verified.
+            chi2_before = Some(graph.chi2());
+        }
+        let t0 = Instant::now();
+        optimize(&mut graph, &config.optimizer)?;
+        report.optimization_seconds += t0.elapsed().as_secs_f64();
+    }
+    report.tried = report.fixed_interval.tried + report.proximity.tried;
+    report.accepted = report.fixed_interval.accepted + report.proximity.accepted;
+    report.rejected = report.fixed_interval.rejected + report.proximity.rejected;
+    report.chi2_before = chi2_before.unwrap_or(0.0);
+    report.chi2_after = graph.chi2();
+    let optimized = propagate_to_scans(icp_poses, &keyframe_scans, &graph.poses);
+    report.seconds = started.elapsed().as_secs_f64();
+    Ok(LoopClosing {
+        optimized,
+        graph,
+        attempts,
+        report,
+    })
+}
+
+/// Verifies candidates on two threads; results keep the candidates' order, so the outcome
+/// does not depend on scheduling.
+fn verify_all(
+    scans_robot: &[Vec<Point<2>>],
+    keyframe_scans: &[usize],
+    keyframe_poses: &[Rigid2],
+    candidates: &[crate::graph::loop_closure::Candidate],
+    config: &LoopClosureConfig,
+) -> Vec<Option<VerifiedClosure>> {
+    let verify = |c: &crate::graph::loop_closure::Candidate| {
+        verify_candidate(scans_robot, keyframe_scans, keyframe_poses, c.older, c.newer, config)
+    };
+    let half = candidates.len().div_ceil(2);
+    let (first, second) = candidates.split_at(half);
+    std::thread::scope(|s| {
+        let other = s.spawn(|| second.iter().map(verify).collect::<Vec<_>>());
+        let mut out: Vec<_> = first.iter().map(verify).collect();
+        out.extend(other.join().expect("verification thread panicked"));
+        out
+    })
 }

@@ -2,4 +2,5 @@
 
 pub mod icp_warmup;
 pub mod kitti;
+pub mod loop_closing;
 pub mod run2d;

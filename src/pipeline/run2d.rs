@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::ScanToMap;
+use crate::pipeline::loop_closing::{LoopClosing, close_loops};
 use crate::outputs::atomic::OutputDir;
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 use crate::outputs::{mapfiles, plot, tum};
@@ -57,9 +58,29 @@ pub struct SlamRun {
     pub icp: Vec<Rigid2>,
     /// Valid scan endpoints in the robot frame (m).
     pub scans_robot: Vec<Vec<Point<2>>>,
+    /// The back-end's result (`None` when loop closing is off).
+    pub loop_closing: Option<LoopClosing>,
     pub map_odometry: OccupancyGrid,
     pub map_icp: OccupancyGrid,
+    pub map_optimized: Option<OccupancyGrid>,
+    /// Kinect frames for the texture stage, when the dataset has images.
+    pub kinect: Option<crate::maps::texture::KinectFrames>,
     pub report: RunReport,
+}
+
+impl SlamRun {
+    /// The optimised trajectory, if the back-end ran.
+    pub fn optimized(&self) -> Option<&[Rigid2]> {
+        self.loop_closing.as_ref().map(|l| l.optimized.as_slice())
+    }
+
+    /// The best trajectory and map: optimised when available, else ICP.
+    pub fn best(&self) -> (&'static str, &[Rigid2], &OccupancyGrid) {
+        match (self.optimized(), &self.map_optimized) {
+            (Some(poses), Some(map)) => ("optimized", poses, map),
+            _ => ("icp", &self.icp, &self.map_icp),
+        }
+    }
 }
 
 /// Runs the `run` subcommand.
@@ -116,6 +137,7 @@ pub fn process_dataset(
     progress: bool,
 ) -> Result<SlamRun> {
     let mut run = slam(&data, config, &mut timer, progress)?;
+    timer.time("texture", || write_textures(&run, config, dir, progress))?;
     timer.time("outputs", || write_outputs(&run, dir))?;
     let (stages, total_seconds) = timer.finish();
     run.report.stages = stages;
@@ -154,12 +176,24 @@ pub fn slam(
     timer.start("matching");
     let (icp, icp_fallbacks) = match_scans(&scans_robot, &odometry, config, progress);
 
+    timer.start("graph");
+    let loop_closing = match config.loop_closure.enabled {
+        true => Some(close_loops(&scans_robot, &icp, &config.loop_closure)?),
+        false => None,
+    };
+
     timer.start("maps");
     let sensor_robot = data.t_robot_lidar.translation;
-    let (map_odometry, map_icp) = std::thread::scope(|s| {
-        let odo = s.spawn(|| build_map(&scans_robot, &odometry, sensor_robot, &config.mapping));
-        let icp_map = build_map(&scans_robot, &icp, sensor_robot, &config.mapping);
-        (odo.join().expect("map thread panicked"), icp_map)
+    let map_of = |poses: &[Rigid2]| build_map(&scans_robot, poses, sensor_robot, &config.mapping);
+    // Two cores: odometry (and optimised) maps on a second thread, the ICP map here.
+    let (map_odometry, map_optimized, map_icp) = std::thread::scope(|s| {
+        let other = s.spawn(|| {
+            let optimized = loop_closing.as_ref().map(|l| map_of(&l.optimized));
+            (map_of(&odometry), optimized)
+        });
+        let icp_map = map_of(&icp);
+        let (odo, optimized) = other.join().expect("map thread panicked");
+        (odo, optimized, icp_map)
     });
     timer.stop();
 
@@ -177,6 +211,18 @@ pub fn slam(
     report
         .extra
         .insert("max_range_readings".into(), max_range_readings.into());
+    if let Some(l) = &loop_closing {
+        report.extra.insert(
+            "loop_closures".into(),
+            serde_json::to_value(&l.report).map_err(Error::msg)?,
+        );
+    }
+    let kinect = data.kinect.as_ref().and_then(|k| {
+        let has_images = crate::dataset::ece276a::disparity_png_path(&k.root, k.index, 1)
+            .parent()
+            .is_some_and(Path::is_dir);
+        has_images.then(|| crate::maps::texture::KinectFrames::from_dataset(k))
+    });
     Ok(SlamRun {
         dataset_name: data.name.clone(),
         report,
@@ -184,8 +230,11 @@ pub fn slam(
         odometry,
         icp,
         scans_robot,
+        loop_closing,
         map_odometry,
         map_icp,
+        map_optimized,
+        kinect,
     })
 }
 
@@ -225,6 +274,30 @@ pub const COLOUR_ODOMETRY: [u8; 3] = [230, 120, 20];
 pub const COLOUR_ICP: [u8; 3] = [30, 110, 220];
 pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
 
+/// The texture stage: `texture_{odometry,icp,optimized}.png`, each masked by its own map's
+/// free space. Skipped with a notice when the dataset has no Kinect images.
+fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) -> Result<()> {
+    let Some(frames) = &run.kinect else {
+        if progress {
+            eprintln!("{}: no Kinect images, texture maps skipped", run.dataset_name);
+        }
+        return Ok(());
+    };
+    let mut tracks: Vec<(&str, &[Rigid2], &OccupancyGrid)> = vec![
+        ("odometry", &run.odometry, &run.map_odometry),
+        ("icp", &run.icp, &run.map_icp),
+    ];
+    if let (Some(poses), Some(map)) = (run.optimized(), &run.map_optimized) {
+        tracks.push(("optimized", poses, map));
+    }
+    for (name, poses, grid) in tracks {
+        let pose_at = |t: f64| crate::odometry::interpolate_pose(&run.times_s, poses, t);
+        let texture = crate::maps::texture::build_texture(frames, pose_at, grid, &config.texture)?;
+        crate::maps::texture::write_texture_png(&dir.join(format!("texture_{name}.png")), &texture, Some(grid))?;
+    }
+    Ok(())
+}
+
 fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
     tum::write_tum_2d(
         &dir.join("trajectory_odometry.tum"),
@@ -248,7 +321,7 @@ fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
         &dir.join("map_icp.yaml"),
         &run.map_icp,
     )?;
-    let tracks = vec![
+    let mut tracks = vec![
         plot::Track {
             label: "odometry".into(),
             colour: COLOUR_ODOMETRY,
@@ -260,5 +333,17 @@ fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
             points_xy_m: icp_xy,
         },
     ];
+    if let (Some(l), Some(map)) = (&run.loop_closing, &run.map_optimized) {
+        tum::write_tum_2d(&dir.join("trajectory_optimized.tum"), &run.times_s, &l.optimized)?;
+        let opt_xy = xy(&l.optimized);
+        mapfiles::write_map_png(&dir.join("map_optimized.png"), map, &[(&opt_xy, COLOUR_OPTIMIZED)])?;
+        mapfiles::write_map_server(&dir.join("map_optimized.pgm"), &dir.join("map_optimized.yaml"), map)?;
+        crate::graph::g2o::write_g2o(&dir.join("posegraph.g2o"), &l.graph, None)?;
+        tracks.push(plot::Track {
+            label: "optimized".into(),
+            colour: COLOUR_OPTIMIZED,
+            points_xy_m: opt_xy,
+        });
+    }
     plot::write_trajectories_png(&dir.join("trajectories.png"), &tracks, &run.dataset_name)
 }

@@ -60,25 +60,6 @@ fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
         .collect()
 }
 
-/// `T_world_robot` at time `t` from poses at `times_s`, linearly interpolated, clamped at the
-/// ends.
-fn interpolate(times_s: &[f64], poses: &[Rigid2], t: f64) -> Rigid2 {
-    let i = times_s.partition_point(|&x| x < t);
-    if i == 0 {
-        return poses[0];
-    }
-    if i >= times_s.len() {
-        return poses[poses.len() - 1];
-    }
-    let span = times_s[i] - times_s[i - 1];
-    let s = if span > 0.0 {
-        (t - times_s[i - 1]) / span
-    } else {
-        1.0
-    };
-    poses[i - 1].interpolate(&poses[i], s)
-}
-
 /// Builds and writes `texture_{name}.png` masked by `grid`'s free cells; returns the texture
 /// error against the ground truth.
 fn texture_for(
@@ -94,7 +75,7 @@ fn texture_for(
     if !path.exists() {
         let map = texture::build_texture(
             frames,
-            |t| interpolate(times_s, poses, t),
+            |t| crate::odometry::interpolate_pose(times_s, poses, t),
             grid,
             &TextureConfig::default(),
         )?;
