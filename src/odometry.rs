@@ -534,3 +534,21 @@ fn gyro_bias(encoders: &Encoders, imu: &Imu, config: &OdometryConfig) -> GyroBia
         samples,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_clamps_and_blends() {
+        let times = [1.0, 2.0];
+        let poses = [
+            Rigid2::from_xy_yaw(0.0, 0.0, 0.0),
+            Rigid2::from_xy_yaw(2.0, 0.0, 0.2),
+        ];
+        assert_eq!(interpolate_pose(&times, &poses, 0.0), poses[0]);
+        assert_eq!(interpolate_pose(&times, &poses, 3.0), poses[1]);
+        let mid = interpolate_pose(&times, &poses, 1.5);
+        assert!((mid.x() - 1.0).abs() < 1e-12 && (mid.yaw() - 0.1).abs() < 1e-12);
+    }
+}

@@ -28,6 +28,12 @@ pub struct ScanToMapParams {
     /// between go to a small kd-tree of recent points searched alongside it (1 = rebuild at
     /// every keyframe). Rebuilding a large map at every keyframe dominates the 2D run time.
     pub full_rebuild_keyframes: usize,
+    /// A scan is registered only once the prediction moved this far (m) from the last
+    /// registered scan ...; in between, the prediction (odometry) is trusted: over a few
+    /// centimetres it is accurate to millimetres, and ICP is the pipeline's main cost.
+    pub register_min_translation_m: f64,
+    /// ... or turned this much (rad). Both 0: register every scan.
+    pub register_min_rotation_rad: f64,
     /// After the adaptive-gate ICP, refine once more with the gate capped at this (m), so
     /// the final fit uses only close pairs (0 = off). The wide first stage captures large
     /// prediction errors; the narrow one removes the pull of far, wrong pairs.
@@ -82,6 +88,8 @@ impl Default for ScanToMapParams {
             keyframe_translation_m: 0.1,
             keyframe_rotation_rad: 0.05,
             full_rebuild_keyframes: 10,
+            register_min_translation_m: 0.05,
+            register_min_rotation_rad: 0.02,
             refine_threshold_m: 0.1,
             retry_inlier_fraction: 0.9,
             retry_yaw_step_rad: 0.04,
@@ -126,6 +134,7 @@ pub struct ScanToMap<const D: usize> {
     keyframes_since_rebuild: usize,
     threshold: AdaptiveThreshold,
     last_keyframe: Option<Rigid<D>>,
+    last_registered: Option<Rigid<D>>,
     /// Reused per scan so the loop does not allocate hash tables and point buffers.
     downsampler: VoxelDownsampler<D>,
     source_buffer: Vec<Point<D>>,
@@ -149,6 +158,7 @@ impl<const D: usize> ScanToMap<D> {
             )
             .with_max_threshold(params.max_threshold_m),
             last_keyframe: None,
+            last_registered: None,
             downsampler: VoxelDownsampler::default(),
             source_buffer: Vec::new(),
             insert_buffer: Vec::new(),
@@ -162,6 +172,18 @@ impl<const D: usize> ScanToMap<D> {
     /// Registers `scan_sensor` (points in the sensor frame) given the predicted
     /// `T_world_sensor`; returns the chosen pose and updates the map.
     pub fn register(&mut self, scan_sensor: &[Point<D>], predicted: &Rigid<D>) -> Registered<D> {
+        if let Some(last) = &self.last_registered {
+            let moved = last.between(predicted);
+            if moved.translation.norm() < self.params.register_min_translation_m
+                && moved.rotation_angle() < self.params.register_min_rotation_rad
+            {
+                return Registered {
+                    pose: *predicted,
+                    icp: None,
+                    fallback: false,
+                };
+            }
+        }
         let mut source = std::mem::take(&mut self.source_buffer);
         let mut insert = std::mem::take(&mut self.insert_buffer);
         let insert_voxel_m = self.params.map_voxel_m * self.params.insert_voxel_fraction;
@@ -198,6 +220,7 @@ impl<const D: usize> ScanToMap<D> {
         }
         self.source_buffer = source;
         self.insert_buffer = insert;
+        self.last_registered = Some(registered.pose);
         registered
     }
 

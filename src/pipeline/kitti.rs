@@ -75,6 +75,8 @@ impl Default for KittiConfig {
                 keyframe_translation_m: 0.0,
                 keyframe_rotation_rad: 0.0,
                 full_rebuild_keyframes: 1,
+                register_min_translation_m: 0.0,
+                register_min_rotation_rad: 0.0,
                 refine_threshold_m: 0.0,
                 retry_inlier_fraction: 0.0,
                 retry_yaw_step_rad: 0.04,

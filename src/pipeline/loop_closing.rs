@@ -51,6 +51,9 @@ pub struct LoopClosureConfig {
     pub closure_kernel_width: f64,
     /// Candidate search + verification + optimisation rounds (poses improve each round).
     pub rounds: usize,
+    /// Only every this-many-th keyframe looks for proximity closures: neighbouring keyframes
+    /// see the same place, so denser checks add run time, not information.
+    pub proximity_stride: usize,
     /// Where candidates come from (indices count keyframes).
     pub candidates: CandidateConfig,
     /// The optimiser.
@@ -76,7 +79,8 @@ impl Default for LoopClosureConfig {
             closure_sigma_m: 0.03,
             closure_sigma_rad: 0.01,
             closure_kernel_width: 3.0,
-            rounds: 3,
+            rounds: 2,
+            proximity_stride: 3,
             candidates: CandidateConfig {
                 interval: 10,
                 radius_m: 2.0,
@@ -124,11 +128,11 @@ pub fn verify_candidate(
     scans_robot: &[Vec<Point<2>>],
     keyframe_scans: &[usize],
     keyframe_poses: &[Rigid2],
+    target: &KdTarget<2>,
     from: usize,
     to: usize,
     config: &LoopClosureConfig,
 ) -> Option<VerifiedClosure> {
-    let target = submap_around(scans_robot, keyframe_scans, keyframe_poses, from, config);
     if target.len() < 10 {
         return None;
     }
@@ -147,8 +151,8 @@ pub fn verify_candidate(
         max_correspondence_m: config.fine_gate_m,
         ..coarse
     };
-    let r1 = align(&source, &target, &prior, &coarse);
-    let r2 = align(&source, &target, &r1.transform, &fine);
+    let r1 = align(&source, target, &prior, &coarse);
+    let r2 = align(&source, target, &r1.transform, &fine);
     let deviation = prior.between(&r2.transform);
     let accepted = r2.inlier_fraction >= config.min_inlier_fraction
         && r2.inlier_rmse_m <= config.max_inlier_rmse_m
@@ -164,7 +168,7 @@ pub fn verify_candidate(
 }
 
 /// The scans of keyframes `center ± submap_half_width`, in keyframe `center`'s frame.
-fn submap_around(
+pub fn submap_around(
     scans_robot: &[Vec<Point<2>>],
     keyframe_scans: &[usize],
     keyframe_poses: &[Rigid2],
@@ -288,6 +292,7 @@ pub fn close_loops(scans_robot: &[Vec<Point<2>>], icp_poses: &[Rigid2], config: 
     for _ in 0..config.rounds.max(1) {
         let candidates: Vec<_> = loop_closure_candidates(&positions(&graph.poses), &config.candidates)
             .into_iter()
+            .filter(|c| c.kind == CandidateKind::Interval || c.newer % config.proximity_stride.max(1) == 0)
             .filter(|c| tried.insert((c.older, c.newer)))
             .collect();
         if candidates.is_empty() {
@@ -335,7 +340,8 @@ pub fn close_loops(scans_robot: &[Vec<Point<2>>], icp_poses: &[Rigid2], config: 
 }
 
 /// Verifies candidates on two threads; results keep the candidates' order, so the outcome
-/// does not depend on scheduling.
+/// does not depend on scheduling. Each submap is built once per round, however many
+/// candidates share it.
 fn verify_all(
     scans_robot: &[Vec<Point<2>>],
     keyframe_scans: &[usize],
@@ -343,15 +349,24 @@ fn verify_all(
     candidates: &[crate::graph::loop_closure::Candidate],
     config: &LoopClosureConfig,
 ) -> Vec<Option<VerifiedClosure>> {
+    let centers: Vec<usize> = candidates.iter().map(|c| c.older).collect::<BTreeSet<_>>().into_iter().collect();
+    let submaps: Vec<KdTarget<2>> = in_two_halves(&centers, |&c| {
+        submap_around(scans_robot, keyframe_scans, keyframe_poses, c, config)
+    });
     let verify = |c: &crate::graph::loop_closure::Candidate| {
-        verify_candidate(scans_robot, keyframe_scans, keyframe_poses, c.older, c.newer, config)
+        let target = &submaps[centers.binary_search(&c.older).expect("every centre has a submap")];
+        verify_candidate(scans_robot, keyframe_scans, keyframe_poses, target, c.older, c.newer, config)
     };
-    let half = candidates.len().div_ceil(2);
-    let (first, second) = candidates.split_at(half);
+    in_two_halves(candidates, verify)
+}
+
+/// `items.iter().map(f)` with the second half on another thread, results in input order.
+fn in_two_halves<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let (first, second) = items.split_at(items.len().div_ceil(2));
     std::thread::scope(|s| {
-        let other = s.spawn(|| second.iter().map(verify).collect::<Vec<_>>());
-        let mut out: Vec<_> = first.iter().map(verify).collect();
-        out.extend(other.join().expect("verification thread panicked"));
+        let other = s.spawn(|| second.iter().map(&f).collect::<Vec<_>>());
+        let mut out: Vec<R> = first.iter().map(&f).collect();
+        out.extend(other.join().expect("worker thread panicked"));
         out
     })
 }
