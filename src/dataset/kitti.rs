@@ -35,9 +35,9 @@ pub fn list_scans(seq_dir: &Path) -> Result<Vec<ScanFile>> {
             continue;
         }
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-        let frame = stem.parse::<usize>().map_err(|_| {
-            Error::file(&path, "scan file name is not a frame number (NNNNNN.bin)")
-        })?;
+        let frame = stem
+            .parse::<usize>()
+            .map_err(|_| Error::file(&path, "scan file name is not a frame number (NNNNNN.bin)"))?;
         scans.push(ScanFile { frame, path });
     }
     if scans.is_empty() {
@@ -143,7 +143,7 @@ pub fn read_velodyne_bin_into(
     std::fs::File::open(path)
         .and_then(|mut f| f.read_to_end(bytes))
         .with_path(path)?;
-    if bytes.len() % 16 != 0 {
+    if !bytes.len().is_multiple_of(16) {
         return Err(Error::file(
             path,
             format!(
@@ -227,8 +227,8 @@ pub fn read_poses(path: &Path) -> Result<Vec<Rigid3>> {
             continue;
         }
         let values: Vec<&str> = line.split_whitespace().collect();
-        let pose =
-            parse_3x4(&values).map_err(|msg| Error::file(path, format!("line {}: {msg}", i + 1)))?;
+        let pose = parse_3x4(&values)
+            .map_err(|msg| Error::file(path, format!("line {}: {msg}", i + 1)))?;
         poses.push(pose);
     }
     if poses.is_empty() {
@@ -258,7 +258,9 @@ pub fn write_poses(path: &Path, poses: &[Rigid3]) -> Result<()> {
     crate::outputs::atomic::write_file(path, format_poses(poses).as_bytes())
 }
 
-/// Reads `Tr` (Velodyne → cam0, i.e. `T_cam0_velo`) from a KITTI `calib.txt`.
+/// Reads `Tr` (Velodyne → cam0, i.e. `T_cam0_velo`) from a KITTI `calib.txt`. The rotation is
+/// projected onto SO(3) (the file's 10-digit values are orthonormal only to ~1e-9), so that
+/// `Tr · Tr⁻¹` is the identity to machine precision.
 pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     for (i, line) in text.lines().enumerate() {
@@ -266,6 +268,7 @@ pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
         if tokens.next() == Some("Tr:") {
             let values: Vec<&str> = tokens.collect();
             return parse_3x4(&values)
+                .map(|tr| tr.renormalized())
                 .map_err(|msg| Error::file(path, format!("line {} (Tr:): {msg}", i + 1)));
         }
     }
@@ -328,7 +331,10 @@ mod tests {
 
     #[test]
     fn vertical_correction_raises_elevation_and_keeps_range() {
-        let mut pts = vec![Point::<3>::new(20.0, -5.0, -1.7), Point::<3>::new(0.0, 0.0, 2.0)];
+        let mut pts = vec![
+            Point::<3>::new(20.0, -5.0, -1.7),
+            Point::<3>::new(0.0, 0.0, 2.0),
+        ];
         let before = pts.clone();
         let offset = KITTI_VERTICAL_ANGLE_OFFSET_DEG.to_radians();
         correct_vertical_angle(&mut pts, offset);

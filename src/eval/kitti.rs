@@ -230,8 +230,8 @@ pub fn evaluate(gt: &[Rigid3], est: &[Rigid3]) -> Result<EvalKittiReport> {
             est.len()
         )));
     }
-    let run = run_errors(gt, est)
-        .ok_or_else(|| Error::msg("need at least two poses to evaluate"))?;
+    let run =
+        run_errors(gt, est).ok_or_else(|| Error::msg("need at least two poses to evaluate"))?;
     let metric = odometry_metric(gt, est);
     Ok(EvalKittiReport {
         frames: gt.len(),
@@ -265,7 +265,10 @@ pub fn run_eval_kitti(args: &EvalKittiArgs) -> Result<()> {
         );
         return Ok(());
     }
-    println!("frames: {}  (ground-truth path {:.1} m)", report.frames, report.gt_path_m);
+    println!(
+        "frames: {}  (ground-truth path {:.1} m)",
+        report.frames, report.gt_path_m
+    );
     match (report.t_rel_percent, report.r_rel_deg_per_100m) {
         (Some(t), Some(r)) => {
             println!(

@@ -131,7 +131,10 @@ pub fn render_bev(
 }
 
 /// Min and max of x, y over the points, widened by `margin_m` (a 1 m square for no points).
-fn xy_bounds<'a>(points: impl Iterator<Item = &'a Point<3>>, margin_m: f64) -> ([f64; 2], [f64; 2]) {
+fn xy_bounds<'a>(
+    points: impl Iterator<Item = &'a Point<3>>,
+    margin_m: f64,
+) -> ([f64; 2], [f64; 2]) {
     let mut min = [f64::INFINITY; 2];
     let mut max = [f64::NEG_INFINITY; 2];
     for p in points {
@@ -191,12 +194,31 @@ fn draw_trajectory(bev: &mut BevImage, trajectory_world: &[Point<3>]) {
 /// Google's turbo colour map (polynomial fit by Ruofei Du), s ∈ [0, 1].
 pub fn turbo(s: f64) -> Rgb<u8> {
     let s = s.clamp(0.0, 1.0);
-    let poly = |c: [f64; 6]| {
-        c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-    };
-    let r = poly([0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943]);
-    let g = poly([0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604]);
-    let b = poly([0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973]);
+    let poly = |c: [f64; 6]| c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))));
+    let r = poly([
+        0.13572138,
+        4.61539260,
+        -42.66032258,
+        132.13108234,
+        -152.94239396,
+        59.28637943,
+    ]);
+    let g = poly([
+        0.09140261,
+        2.19418839,
+        4.84296658,
+        -14.18503333,
+        4.27729857,
+        2.82956604,
+    ]);
+    let b = poly([
+        0.10667330,
+        12.64194608,
+        -60.58204836,
+        110.36276771,
+        -89.90310912,
+        27.34824973,
+    ]);
     let to_u8 = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     Rgb([to_u8(r), to_u8(g), to_u8(b)])
 }
@@ -208,7 +230,10 @@ mod tests {
     #[test]
     fn pixels_follow_world_axes_and_height_colours() {
         // A low point at x = 0 and a high one at x = 10, both at y = 0.
-        let points = [Point::<3>::new(0.0, 0.0, -2.0), Point::<3>::new(10.0, 0.0, 3.0)];
+        let points = [
+            Point::<3>::new(0.0, 0.0, -2.0),
+            Point::<3>::new(10.0, 0.0, 3.0),
+        ];
         let params = BevParams {
             metres_per_pixel: 0.5,
             margin_m: 1.0,
@@ -224,8 +249,8 @@ mod tests {
         assert_eq!((r0, c1 - c0), (r1, 20));
         assert_eq!(*bev.image.get_pixel(c0, r0), turbo(0.0));
         assert_eq!(*bev.image.get_pixel(c1, r1), turbo(1.0));
-        // Turbo goes from blue-ish to red-ish.
-        assert!(turbo(0.0).0[2] > turbo(0.0).0[0] && turbo(1.0).0[0] > turbo(1.0).0[2]);
+        // Turbo runs from blue (low) to red (high).
+        assert!(turbo(0.2).0[2] > 2 * turbo(0.2).0[0] && turbo(0.9).0[0] > 2 * turbo(0.9).0[2]);
     }
 
     #[test]

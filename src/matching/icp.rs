@@ -187,6 +187,8 @@ struct CachedMatch<const D: usize> {
     nearest: Point<D>,
     /// Second-nearest minus nearest distance at `searched_at` (m); negative = nothing cached.
     gap_m: f64,
+    /// Where the point was in the previous iteration (NaN before the first).
+    previous: Point<D>,
 }
 
 impl<const D: usize> CachedMatch<D> {
@@ -194,8 +196,14 @@ impl<const D: usize> CachedMatch<D> {
         searched_at: Point::<D>::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])),
         nearest: Point::<D>::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])),
         gap_m: -1.0,
+        previous: Point::<D>::from_array_storage(nalgebra::ArrayStorage([[f64::NAN; D]; 1])),
     };
 }
+
+/// A point whose last step was longer than this fraction of the correspondence gate is still
+/// moving too fast for a cached match to survive: it gets a plain (cheaper) nearest search
+/// instead of the nearest-plus-margin one. Only speed depends on it, never the result.
+const REUSE_FILL_STEP_FRACTION: f64 = 0.01;
 
 /// The correspondence of `p`: a plain search without a cache entry, else the cached nearest
 /// point when it provably still is the nearest (for any other target point q,
@@ -206,21 +214,30 @@ fn correspondence<const D: usize, T: NearestNeighbours<D> + ?Sized>(
     target: &T,
     p: &Point<D>,
     cache: Option<&mut CachedMatch<D>>,
+    fill_step_m: f64,
 ) -> Option<(Point<D>, f64)> {
     let Some(entry) = cache else {
         return target.nearest(p).map(|(q, d2)| (*q, d2));
     };
+    let step_m = (p - entry.previous).norm();
+    entry.previous = *p;
     if entry.gap_m > 0.0 && 2.0 * (p - entry.searched_at).norm() < entry.gap_m {
         return Some((entry.nearest, (p - entry.nearest).norm_squared()));
     }
+    // NaN = first iteration: plain search.
+    if step_m.is_nan() || step_m >= fill_step_m {
+        entry.gap_m = -1.0;
+        return target.nearest(p).map(|(q, _)| (*q, (p - q).norm_squared()));
+    }
     let Some((q, d2, d2_other)) = target.nearest_with_margin(p) else {
-        *entry = CachedMatch::NONE;
+        entry.gap_m = -1.0;
         return None;
     };
     *entry = CachedMatch {
         searched_at: *p,
         nearest: *q,
         gap_m: d2_other.sqrt() - d2.sqrt(),
+        previous: *p,
     };
     // Recomputed here so a cached and a fresh match give bit-identical distances.
     Some((*q, (p - q).norm_squared()))
@@ -236,6 +253,7 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
 ) -> IcpResult<D> {
     let max_d2 = params.max_correspondence_m * params.max_correspondence_m;
     let kernel_scale = params.max_correspondence_m * params.kernel_scale_fraction;
+    let fill_step_m = REUSE_FILL_STEP_FRACTION * params.max_correspondence_m;
     let mut cache: Vec<CachedMatch<D>> = if params.reuse_correspondences {
         vec![CachedMatch::NONE; source.len()]
     } else {
@@ -246,19 +264,25 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
     let mut converged = false;
     while iterations < params.max_iterations {
         iterations += 1;
-        let sums = for_chunks(source, &mut cache, params, KabschSums::<D>::merge, |chunk, cache| {
-            let mut sums = KabschSums::<D>::default();
-            let mut cache = cache.iter_mut();
-            for s in chunk {
-                let p = transform.transform_point(s);
-                if let Some((t, d2)) = correspondence(target, &p, cache.next())
-                    && d2 <= max_d2
-                {
-                    sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+        let sums = for_chunks(
+            source,
+            &mut cache,
+            params,
+            KabschSums::<D>::merge,
+            |chunk, cache| {
+                let mut sums = KabschSums::<D>::default();
+                let mut cache = cache.iter_mut();
+                for s in chunk {
+                    let p = transform.transform_point(s);
+                    if let Some((t, d2)) = correspondence(target, &p, cache.next(), fill_step_m)
+                        && d2 <= max_d2
+                    {
+                        sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+                    }
                 }
-            }
-            sums
-        });
+                sums
+            },
+        );
         // Kabsch needs at least D pairs to fix a rotation.
         let Some(update) = sums.solve().filter(|_| sums.total_weight() > 0.0) else {
             break;
@@ -284,7 +308,7 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
             let mut cache = cache.iter_mut();
             for s in chunk {
                 let p = transform.transform_point(s);
-                if let Some((_, d2)) = correspondence(target, &p, cache.next())
+                if let Some((_, d2)) = correspondence(target, &p, cache.next(), fill_step_m)
                     && d2 <= max_d2
                 {
                     inliers += 1;
@@ -311,6 +335,9 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
         },
     }
 }
+
+/// One chunk of work: its index, its source points and their per-point state.
+type Chunk<'a, const D: usize, S> = (usize, &'a [Point<D>], &'a mut [S]);
 
 /// Runs `work` over `source` and its per-point `state` (empty, or one entry per point) — in one
 /// piece, or (with `params.parallel_chunk_points > 0`) over fixed-size chunks spread on scoped
@@ -340,13 +367,12 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
     }
     .clamp(1, n_chunks);
     // Thread k takes the chunks k, k + threads, ...; the calling thread does k = 0.
-    let mut shares: Vec<Vec<(usize, &[Point<D>], &mut [S])>> =
-        (0..threads).map(|_| Vec::new()).collect();
+    let mut shares: Vec<Vec<Chunk<'_, D, S>>> = (0..threads).map(|_| Vec::new()).collect();
     for (i, (points, state)) in source_chunks.zip(state_chunks).enumerate() {
         shares[i % threads].push((i, points, state));
     }
     let work = &work;
-    let run = move |share: Vec<(usize, &[Point<D>], &mut [S])>| -> Vec<(usize, R)> {
+    let run = move |share: Vec<Chunk<'_, D, S>>| -> Vec<(usize, R)> {
         share
             .into_iter()
             .map(|(i, points, state)| (i, work(points, state)))
@@ -356,7 +382,9 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
     std::thread::scope(|scope| {
         let mut shares = shares.into_iter();
         let own = shares.next().unwrap_or_default();
-        let handles: Vec<_> = shares.map(|share| scope.spawn(move || run(share))).collect();
+        let handles: Vec<_> = shares
+            .map(|share| scope.spawn(move || run(share)))
+            .collect();
         for (i, r) in run(own) {
             results[i] = Some(r);
         }
@@ -469,7 +497,10 @@ mod tests {
         for threads in [2, 3, 16] {
             let many = run(threads);
             assert_eq!(one.transform, many.transform);
-            assert_eq!((one.iterations, one.inliers), (many.iterations, many.inliers));
+            assert_eq!(
+                (one.iterations, one.inliers),
+                (many.iterations, many.inliers)
+            );
         }
         assert!((one.transform.translation - truth.translation).norm() < 1e-6);
     }

@@ -298,13 +298,20 @@ mod tests {
             Point::<3>::new(3.5, 0.5, 0.5),
         ];
         map.add_points(&pts);
-        let (p, d2) = map.nearest_in_neighbourhood(&Point::<3>::new(1.1, 0.5, 0.5)).unwrap();
+        let (p, d2) = map
+            .nearest_in_neighbourhood(&Point::<3>::new(1.1, 0.5, 0.5))
+            .unwrap();
         assert_eq!(*p, pts[1]);
         assert!((d2 - 0.01).abs() < 1e-12);
         // From voxel 0 the point in voxel 3 is two voxels away: not searched.
-        let (p, _) = map.nearest_in_neighbourhood(&Point::<3>::new(0.2, 0.5, 0.5)).unwrap();
+        let (p, _) = map
+            .nearest_in_neighbourhood(&Point::<3>::new(0.2, 0.5, 0.5))
+            .unwrap();
         assert_eq!(*p, pts[0]);
-        assert!(map.nearest_in_neighbourhood(&Point::<3>::new(-5.0, 0.0, 0.0)).is_none());
+        assert!(
+            map.nearest_in_neighbourhood(&Point::<3>::new(-5.0, 0.0, 0.0))
+                .is_none()
+        );
     }
 
     #[test]

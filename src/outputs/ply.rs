@@ -42,7 +42,8 @@ pub fn read_ply_binary(path: &Path) -> Result<Vec<Point<3>>> {
         .position(|w| w == marker)
         .ok_or_else(|| Error::file(path, "no end_header line"))?
         + marker.len();
-    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| Error::file(path, "header is not text"))?;
+    let header =
+        std::str::from_utf8(&bytes[..end]).map_err(|_| Error::file(path, "header is not text"))?;
     if !header.starts_with("ply\nformat binary_little_endian 1.0\n") {
         return Err(Error::file(path, "not a binary little-endian PLY"));
     }
@@ -51,7 +52,10 @@ pub fn read_ply_binary(path: &Path) -> Result<Vec<Point<3>>> {
         .filter(|l| l.starts_with("property"))
         .collect();
     if properties != ["property float x", "property float y", "property float z"] {
-        return Err(Error::file(path, "expected exactly float x, y, z vertex properties"));
+        return Err(Error::file(
+            path,
+            "expected exactly float x, y, z vertex properties",
+        ));
     }
     let count = header
         .lines()
@@ -62,7 +66,11 @@ pub fn read_ply_binary(path: &Path) -> Result<Vec<Point<3>>> {
     if body.len() != count * 12 {
         return Err(Error::file(
             path,
-            format!("{count} vertices need {} bytes, found {}", count * 12, body.len()),
+            format!(
+                "{count} vertices need {} bytes, found {}",
+                count * 12,
+                body.len()
+            ),
         ));
     }
     Ok(body
@@ -82,7 +90,10 @@ mod tests {
     fn round_trip() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.ply");
-        let points = vec![Point::<3>::new(1.5, -2.25, 0.125), Point::<3>::new(-80.0, 3.0, 1e-3)];
+        let points = vec![
+            Point::<3>::new(1.5, -2.25, 0.125),
+            Point::<3>::new(-80.0, 3.0, 1e-3),
+        ];
         write_ply_binary(&path, &points, "test\nframe").unwrap();
         let back = read_ply_binary(&path).unwrap();
         assert_eq!(back.len(), 2);

@@ -13,12 +13,14 @@ use crate::dataset::kitti::{
     read_velodyne_bin_into,
 };
 use crate::error::{Error, Result};
-use crate::eval::kitti::{FrameError, OdometryMetric, RunErrors, frame_errors, odometry_metric, run_errors};
+use crate::eval::kitti::{
+    FrameError, OdometryMetric, RunErrors, frame_errors, odometry_metric, run_errors,
+};
 use crate::geometry::{Point, Rigid3};
 use crate::maps::bev::{BevParams, render_bev};
 use crate::matching::{
-    ConstantVelocity, IcpParams, NeighbourSearch, RobustKernel, ScanToMap, ScanToMapParams, VoxelDownsampler,
-    VoxelFilter,
+    ConstantVelocity, IcpParams, NeighbourSearch, RobustKernel, ScanToMap, ScanToMapParams,
+    VoxelDownsampler, VoxelFilter,
 };
 use crate::outputs::atomic::{OutputDir, write_json};
 use crate::outputs::ply::write_ply_binary;
@@ -65,8 +67,7 @@ impl Default for KittiConfig {
                 insert_voxel_fraction: 0.5,
                 two_stage_downsampling: true,
                 max_points_per_voxel,
-                map_min_point_spacing_m: (map_voxel_m * map_voxel_m
-                    / max_points_per_voxel as f64)
+                map_min_point_spacing_m: (map_voxel_m * map_voxel_m / max_points_per_voxel as f64)
                     .sqrt(),
                 neighbour_search: NeighbourSearch::KdTree,
                 local_map_radius_m: max_range_m,
@@ -281,7 +282,10 @@ fn load_ground_truth(path: &Path, tr: Option<&Rigid3>, frames: &[usize]) -> Resu
     if cam.len() <= last {
         return Err(Error::file(
             path,
-            format!("has {} poses but frame {last} was selected (line i = frame i)", cam.len()),
+            format!(
+                "has {} poses but frame {last} was selected (line i = frame i)",
+                cam.len()
+            ),
         ));
     }
     let selected: Vec<Rigid3> = frames.iter().map(|&f| cam[f]).collect();
@@ -299,7 +303,10 @@ fn load_times(seq_dir: &Path, frames: &[usize]) -> Result<Vec<f64>> {
         .iter()
         .map(|&f| {
             times.get(f).copied().ok_or_else(|| {
-                Error::file(&path, format!("has {} times, frame {f} has none", times.len()))
+                Error::file(
+                    &path,
+                    format!("has {} times, frame {f} has none", times.len()),
+                )
             })
         })
         .collect()
@@ -458,7 +465,12 @@ struct KittiReport<'a> {
 
 /// Writes `poses.txt`, `trajectory.tum`, `map_bev.png`, `map.ply` and `report.json` into a
 /// folder that appears at `out` only when all are written.
-pub fn write_outputs(run: &KittiRun, seq_dir: &Path, config: &KittiConfig, out: &Path) -> Result<PathBuf> {
+pub fn write_outputs(
+    run: &KittiRun,
+    seq_dir: &Path,
+    config: &KittiConfig,
+    out: &Path,
+) -> Result<PathBuf> {
     let dir = OutputDir::create(out)?;
     let output_poses = run.output_poses();
     kitti::write_poses(&dir.file("poses.txt"), &output_poses)?;
