@@ -22,6 +22,8 @@ enum Command {
         #[command(subcommand)]
         which: EvalCommand,
     },
+    /// Optimise a g2o pose graph (SE(2) or SE(3)).
+    Posegraph(gridslam::graph::PosegraphArgs),
 }
 
 #[derive(Subcommand)]
@@ -37,6 +39,7 @@ fn main() {
         Command::Eval { which } => match which {
             EvalCommand::Kitti(args) => gridslam::eval::kitti::run_eval_kitti(&args),
         },
+        Command::Posegraph(args) => gridslam::graph::run_posegraph(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");
