@@ -67,7 +67,15 @@ impl Hasher for VoxelHasher {
 pub type FixedState = BuildHasherDefault<VoxelHasher>;
 
 pub fn voxel_key<const D: usize>(p: &Point<D>, voxel_m: f64) -> VoxelKey<D> {
-    std::array::from_fn(|i| (p[i] / voxel_m).floor() as i64)
+    std::array::from_fn(|i| floor_to_i64(p[i] / voxel_m))
+}
+
+/// `v.floor() as i64` without the libm call (≈4 % of a KITTI frame): truncate, then step down
+/// for negative non-integers. Same value for every input, NaN and saturation included.
+#[inline]
+fn floor_to_i64(v: f64) -> i64 {
+    let truncated = v as i64;
+    truncated.saturating_sub((v < truncated as f64) as i64)
 }
 
 /// Keeps the first point that falls in each voxel of size `voxel_m`, in input order.
@@ -266,6 +274,31 @@ pub enum NeighbourSearch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_floor_matches_floor() {
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            -1.0,
+            1.0,
+            2.999,
+            -2.999,
+            1e300,
+            -1e300,
+            1e19,
+            -1e19,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -1e-300,
+            4503599627370495.5,
+        ] {
+            assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
+        }
+    }
 
     #[test]
     fn downsample_keeps_one_per_voxel() {

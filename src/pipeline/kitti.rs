@@ -17,10 +17,14 @@ use crate::eval::kitti::{
     FrameError, OdometryMetric, RunErrors, frame_errors, odometry_metric, run_errors,
 };
 use crate::geometry::{Point, Rigid3};
+use crate::graph::loop_closure::proximity_candidates;
+use crate::graph::{
+    Edge, Kernel, OptimizeReport, OptimizerConfig, PoseGraph, PoseGroup, Se3, optimize,
+};
 use crate::maps::bev::{BevParams, render_bev};
 use crate::matching::{
-    ConstantVelocity, IcpParams, NeighbourSearch, RobustKernel, ScanToMap, ScanToMapParams,
-    VoxelDownsampler, VoxelFilter,
+    ConstantVelocity, IcpParams, KdTarget, NeighbourSearch, RobustKernel, ScanToMap,
+    ScanToMapParams, VoxelDownsampler, VoxelFilter, align,
 };
 use crate::outputs::atomic::{OutputDir, write_json};
 use crate::outputs::ply::write_ply_binary;
@@ -48,6 +52,205 @@ pub struct KittiConfig {
     pub output_map_voxel_m: f64,
     /// The bird's-eye view.
     pub bev: BevParams,
+    /// The optional SE(3) pose graph with proximity loop closures.
+    pub loop_closure: KittiLoopClosureConfig,
+}
+
+/// Loop closing after the odometry: keyframe scans near an older keyframe are registered to
+/// it (the same generic ICP), and accepted pairs join the odometry chain in an SE(3) pose
+/// graph solved by `crate::graph::optimize`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KittiLoopClosureConfig {
+    /// Build and optimise the pose graph (off: the poses are the odometry's).
+    pub enabled: bool,
+    /// Every this many frames is a keyframe whose scan is kept for verification.
+    pub keyframe_every: usize,
+    /// Candidate pairs: keyframe positions closer than this (m) ...
+    pub radius_m: f64,
+    /// ... and more than this many keyframes apart ...
+    pub min_keyframe_gap: usize,
+    /// ... at most this many per newer keyframe, nearest first.
+    pub max_per_keyframe: usize,
+    /// Verification ICP: correspondence gate (m); the kernel is a third of it.
+    pub icp_max_correspondence_m: f64,
+    /// Verification ICP: most iterations.
+    pub icp_max_iterations: usize,
+    /// Accept a pair when at least this fraction of the newer scan has a correspondence ...
+    pub min_inlier_fraction: f64,
+    /// ... their RMS distance is at most this (m) ...
+    pub max_inlier_rmse_m: f64,
+    /// ... and the registration moved the odometry guess by at most this (m).
+    pub max_correction_m: f64,
+    /// Odometry edges: translation standard deviation per frame (m) ...
+    pub odometry_sigma_m: f64,
+    /// ... and rotation standard deviation per frame (rad).
+    pub odometry_sigma_rad: f64,
+    /// Loop edges: translation standard deviation (m) ...
+    pub loop_sigma_m: f64,
+    /// ... and rotation standard deviation (rad).
+    pub loop_sigma_rad: f64,
+    /// Cauchy kernel width on loop edges (whitened units) so a wrong one cannot pull the map.
+    pub loop_cauchy_scale: f64,
+    /// The optimiser (the same as the 2D pose graph's).
+    pub optimizer: OptimizerConfig,
+}
+
+impl Default for KittiLoopClosureConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            keyframe_every: 10,
+            radius_m: 10.0,
+            min_keyframe_gap: 10,
+            max_per_keyframe: 1,
+            icp_max_correspondence_m: 2.0,
+            icp_max_iterations: 100,
+            min_inlier_fraction: 0.6,
+            max_inlier_rmse_m: 0.5,
+            max_correction_m: 5.0,
+            odometry_sigma_m: 0.05,
+            odometry_sigma_rad: 0.002,
+            loop_sigma_m: 0.1,
+            loop_sigma_rad: 0.005,
+            loop_cauchy_scale: 3.0,
+            optimizer: OptimizerConfig::default(),
+        }
+    }
+}
+
+/// A keyframe kept for loop closing: its frame index in the run and its scan (sensor frame).
+#[derive(Clone, Debug)]
+pub struct LoopKeyframe {
+    /// Index into the run's poses.
+    pub pose_index: usize,
+    /// Registration target when this keyframe is the older one (map-insert density).
+    pub target_points: Vec<Point<3>>,
+    /// Registration source when it is the newer one (ICP-source density).
+    pub source_points: Vec<Point<3>>,
+}
+
+/// One verified or rejected loop candidate.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct LoopPair {
+    /// Frame indices (into the run) of the older and newer keyframes.
+    pub older: usize,
+    pub newer: usize,
+    pub inlier_fraction: f64,
+    pub inlier_rmse_m: f64,
+    /// How far the registration moved the odometry guess (m).
+    pub correction_m: f64,
+    pub accepted: bool,
+}
+
+/// What loop closing did.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopClosureReport {
+    pub keyframes: usize,
+    pub pairs: Vec<LoopPair>,
+    pub accepted: usize,
+    /// The optimisation, when at least one loop was accepted.
+    pub optimizer: Option<OptimizeReport>,
+    pub seconds: f64,
+}
+
+/// A diagonal SE(3) information matrix (g2o error order: translation, quaternion vector part
+/// ≈ θ/2, hence the factor 4 on the rotation rows).
+fn se3_information(sigma_m: f64, sigma_rad: f64) -> <Se3 as PoseGroup>::Information {
+    let (it, ir) = (1.0 / (sigma_m * sigma_m), 4.0 / (sigma_rad * sigma_rad));
+    Se3::information_from_fn(|r, c| match (r == c, r < 3) {
+        (true, true) => it,
+        (true, false) => ir,
+        _ => 0.0,
+    })
+}
+
+/// Verifies proximity candidates between keyframes and, if any loop is accepted, optimises the
+/// SE(3) pose graph of all `poses` (`T_world_velo`). Returns the (possibly) corrected poses.
+pub fn close_loops(
+    poses: &[Rigid3],
+    keyframes: &[LoopKeyframe],
+    config: &KittiLoopClosureConfig,
+) -> Result<(Vec<Rigid3>, LoopClosureReport)> {
+    let start = Instant::now();
+    let positions: Vec<Point<3>> = keyframes
+        .iter()
+        .map(|k| poses[k.pose_index].translation)
+        .collect();
+    let candidates = proximity_candidates(
+        &positions,
+        config.radius_m,
+        config.min_keyframe_gap,
+        config.max_per_keyframe,
+    );
+    let icp = IcpParams {
+        max_iterations: config.icp_max_iterations,
+        max_correspondence_m: config.icp_max_correspondence_m,
+        ..IcpParams::default()
+    };
+    let mut pairs = Vec::new();
+    let mut graph = PoseGraph::<Se3>::new();
+    graph.poses = poses.to_vec();
+    let odometry_information = se3_information(config.odometry_sigma_m, config.odometry_sigma_rad);
+    for k in 1..poses.len() {
+        graph.edges.push(Edge::new(
+            k - 1,
+            k,
+            poses[k - 1].between(&poses[k]),
+            odometry_information,
+        ));
+    }
+    let loop_information = se3_information(config.loop_sigma_m, config.loop_sigma_rad);
+    for c in &candidates {
+        let (older, newer) = (&keyframes[c.older], &keyframes[c.newer]);
+        let guess = poses[older.pose_index].between(&poses[newer.pose_index]);
+        let target = KdTarget::new(older.target_points.clone());
+        let result = align(&newer.source_points, &target, &guess, &icp);
+        let correction_m = guess.between(&result.transform).translation.norm();
+        let accepted = result.inlier_fraction >= config.min_inlier_fraction
+            && result.inlier_rmse_m <= config.max_inlier_rmse_m
+            && correction_m <= config.max_correction_m;
+        pairs.push(LoopPair {
+            older: older.pose_index,
+            newer: newer.pose_index,
+            inlier_fraction: result.inlier_fraction,
+            inlier_rmse_m: result.inlier_rmse_m,
+            correction_m,
+            accepted,
+        });
+        if accepted {
+            let mut edge = Edge::new(
+                older.pose_index,
+                newer.pose_index,
+                result.transform,
+                loop_information,
+            );
+            edge.kernel = Some(Kernel::Cauchy {
+                scale: config.loop_cauchy_scale,
+            });
+            graph.edges.push(edge);
+        }
+    }
+    let accepted = pairs.iter().filter(|p| p.accepted).count();
+    let optimizer = if accepted > 0 {
+        Some(optimize(&mut graph, &config.optimizer)?)
+    } else {
+        None
+    };
+    let corrected = match optimizer {
+        Some(_) => graph.poses.iter().map(|p| p.renormalized()).collect(),
+        None => poses.to_vec(),
+    };
+    Ok((
+        corrected,
+        LoopClosureReport {
+            keyframes: keyframes.len(),
+            pairs,
+            accepted,
+            optimizer,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+    ))
 }
 
 impl Default for KittiConfig {
@@ -103,6 +306,7 @@ impl Default for KittiConfig {
                 metres_per_pixel: 0.5,
                 ..BevParams::default()
             },
+            loop_closure: KittiLoopClosureConfig::default(),
         }
     }
 }
@@ -241,6 +445,8 @@ pub struct KittiRun {
     /// Global map (world frame), when `build_map` was set.
     pub map_points: Vec<Point<3>>,
     pub evaluation: Option<KittiEvaluation>,
+    /// Loop closing, when enabled (then `poses_velo` are the optimised poses).
+    pub loop_closure: Option<LoopClosureReport>,
 }
 
 impl KittiRun {
@@ -332,6 +538,8 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
     let (mut bytes, mut points, mut map_scan) = (Vec::new(), Vec::new(), Vec::new());
     let mut poses_velo = Vec::with_capacity(scans.len());
     let mut stats = Vec::with_capacity(scans.len());
+    let loop_config = &config.loop_closure;
+    let mut keyframes = Vec::new();
     let vertical_offset_rad = config.vertical_correction_deg.to_radians();
     for scan in &scans {
         let load_start = Instant::now();
@@ -346,6 +554,9 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
         if options.build_map {
             map_sampler.downsample_into(&points, config.output_map_voxel_m, &mut map_scan);
             global_map.add_points(&step.pose.transform_points(&map_scan));
+        }
+        if loop_config.enabled && poses_velo.len() % loop_config.keyframe_every.max(1) == 0 {
+            keyframes.push(keyframe_of(poses_velo.len(), &points, config));
         }
         poses_velo.push(step.pose);
         stats.push(FrameStats {
@@ -362,6 +573,13 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
             load_s,
         });
     }
+    let loop_closure = if loop_config.enabled {
+        let (corrected, report) = close_loops(&poses_velo, &keyframes, loop_config)?;
+        poses_velo = corrected;
+        Some(report)
+    } else {
+        None
+    };
     let n = stats.len().max(1) as f64;
     let evaluation = gt_velo.map(|gt_velo| {
         let run = run_errors(&gt_velo, &poses_velo);
@@ -392,7 +610,31 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
         stats,
         map_points: global_map.points().to_vec(),
         evaluation,
+        loop_closure,
     })
+}
+
+/// The scans of a loop-closure keyframe, downsampled as the odometry does (cropped, map-insert
+/// voxels for the target, ICP-source voxels for the source).
+fn keyframe_of(pose_index: usize, points: &[Point<3>], config: &KittiConfig) -> LoopKeyframe {
+    let (min2, max2) = (config.min_range_m.powi(2), config.max_range_m.powi(2));
+    let cropped: Vec<Point<3>> = points
+        .iter()
+        .filter(|p| (min2..max2).contains(&p.norm_squared()))
+        .copied()
+        .collect();
+    let registration = &config.registration;
+    let target_points = crate::matching::voxel_downsample(
+        &cropped,
+        registration.map_voxel_m * registration.insert_voxel_fraction,
+    );
+    let source_points =
+        crate::matching::voxel_downsample(&target_points, registration.scan_voxel_m);
+    LoopKeyframe {
+        pose_index,
+        target_points,
+        source_points,
+    }
 }
 
 /// The `--json` summary (and the head of `report.json`).
@@ -406,6 +648,9 @@ pub struct KittiSummary {
     pub load_seconds_per_frame: f64,
     pub non_finite_points_dropped: usize,
     pub fallback_frames: usize,
+    /// Accepted loop closures, when loop closing ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loop_closures: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rpe_trans_mean_m: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -437,6 +682,7 @@ impl KittiRun {
             load_seconds_per_frame: self.load_seconds_per_frame,
             non_finite_points_dropped: self.non_finite_dropped,
             fallback_frames: self.stats.iter().filter(|s| s.fallback).count(),
+            loop_closures: self.loop_closure.as_ref().map(|l| l.accepted),
             rpe_trans_mean_m: eval.map(|e| e.run.rpe_trans_mean_m),
             rpe_trans_mean_percent: eval.map(|e| e.run.rpe_trans_mean_percent),
             rpe_rot_mean_deg: eval.map(|e| e.run.rpe_rot_mean_deg),
@@ -459,6 +705,7 @@ struct KittiReport<'a> {
     map_points: usize,
     official_metric: Option<&'a OdometryMetric>,
     frame_errors: Option<&'a [FrameError]>,
+    loop_closure: Option<&'a LoopClosureReport>,
     per_frame: &'a [FrameStats],
     config: &'a KittiConfig,
 }
@@ -501,6 +748,7 @@ pub fn write_outputs(
         map_points: run.map_points.len(),
         official_metric: run.evaluation.as_ref().and_then(|e| e.official.as_ref()),
         frame_errors: run.evaluation.as_ref().map(|e| &e.frame_errors[..]),
+        loop_closure: run.loop_closure.as_ref(),
         per_frame: &run.stats,
         config,
     };
@@ -533,6 +781,9 @@ pub struct KittiArgs {
     /// Turn off the 0.205° vertical-angle correction of the scans.
     #[arg(long)]
     pub no_vertical_correction: bool,
+    /// Close loops: SE(3) pose graph over the odometry with verified proximity loop closures.
+    #[arg(long)]
+    pub loop_closure: bool,
     /// TOML file with a [KittiConfig] (unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -570,6 +821,9 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
     let mut config = load_config(args.config.as_deref())?;
     if args.no_vertical_correction {
         config.vertical_correction = false;
+    }
+    if args.loop_closure {
+        config.loop_closure.enabled = true;
     }
     let options = KittiRunOptions {
         frames: args.frames,
