@@ -104,7 +104,7 @@ def main():
     parser.add_argument("--data", default=os.environ.get(
         "GRIDSLAM_DATA", os.path.join(CRATE, "..", "shared", "datasets")))
     parser.add_argument("--gridslam", default=os.path.join(CRATE, "target", "release", "gridslam"))
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     data = os.path.join(args.data, "kitti")
@@ -137,10 +137,12 @@ def main():
         gt = np.linalg.inv(tr) @ gt_cam @ tr
         row = {"sequence": seq, "frames": f"{a}..{b}",
                "ours_trans_err_m": mean_translation_error(gt, ours_poses)[0],
-               "ours_seconds_per_frame": min(ours_s)}
+               "ours_seconds_per_frame": min(ours_s),
+               "ours_seconds_per_frame_median": float(np.median(ours_s))}
         if kiss:
             row["kiss_trans_err_m"] = mean_translation_error(gt, kiss_poses)[0]
             row["kiss_seconds_per_frame"] = min(kiss_s)
+            row["kiss_seconds_per_frame_median"] = float(np.median(kiss_s))
             row["speed_ratio"] = row["ours_seconds_per_frame"] / row["kiss_seconds_per_frame"]
             row["error_no_worse"] = row["ours_trans_err_m"] <= row["kiss_trans_err_m"]
             row["at_most_half_time"] = row["speed_ratio"] <= 0.5
@@ -149,14 +151,17 @@ def main():
     if args.json:
         print(json.dumps({"repeats": args.repeats, "cases": results}))
         return
-    print(f"{'case':<12} {'ours err m':>10} {'kiss err m':>10} {'ours s/f':>9} {'kiss s/f':>9} "
+    print(f"seconds per frame: minimum (median) over {args.repeats} interleaved runs")
+    print(f"{'case':<12} {'ours err m':>10} {'kiss err m':>10} {'ours s/f':>17} {'kiss s/f':>17} "
           f"{'ratio':>6}")
     for r in results:
         kiss_err = f"{r['kiss_trans_err_m']:.4f}" if "kiss_trans_err_m" in r else "-"
-        kiss_s = f"{r['kiss_seconds_per_frame']:.4f}" if "kiss_seconds_per_frame" in r else "-"
+        kiss_s = (f"{r['kiss_seconds_per_frame']:.4f} ({r['kiss_seconds_per_frame_median']:.4f})"
+                  if "kiss_seconds_per_frame" in r else "-")
+        ours_s = f"{r['ours_seconds_per_frame']:.4f} ({r['ours_seconds_per_frame_median']:.4f})"
         ratio = f"{r['speed_ratio']:.2f}" if "speed_ratio" in r else "-"
         print(f"{r['sequence'] + ' ' + r['frames']:<12} {r['ours_trans_err_m']:>10.4f} "
-              f"{kiss_err:>10} {r['ours_seconds_per_frame']:>9.4f} {kiss_s:>9} {ratio:>6}")
+              f"{kiss_err:>10} {ours_s:>17} {kiss_s:>17} {ratio:>6}")
 
 
 if __name__ == "__main__":

@@ -100,11 +100,16 @@ impl<const D: usize> VoxelDownsampler<D> {
         // and a table sized for every point (3 MB for a KITTI scan) misses the cache.
         self.seen.clear();
         out.clear();
-        out.extend(
-            points
-                .iter()
-                .filter(|p| self.seen.insert(voxel_key(p, voxel_m))),
-        );
+        // Scans come ordered along the beams, so a point often shares the previous point's
+        // voxel: that voxel is already taken, and the hash lookup can be skipped.
+        let mut previous: Option<VoxelKey<D>> = None;
+        for p in points {
+            let key = voxel_key(p, voxel_m);
+            if previous != Some(key) && self.seen.insert(key) {
+                out.push(*p);
+            }
+            previous = Some(key);
+        }
     }
 }
 
