@@ -15,31 +15,29 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
+    Run(gridslam::pipeline::run2d::RunArgs),
+    /// Print the default configuration (TOML, documented).
+    Config,
     /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
     Kitti(gridslam::pipeline::kitti::KittiArgs),
-    /// Score results against ground truth.
-    Eval {
-        #[command(subcommand)]
-        which: EvalCommand,
-    },
+    /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
+    Icp(gridslam::pipeline::icp_warmup::IcpArgs),
+    /// Score a run: relations metric, ATE/RPE, map IoU, KITTI metric.
+    Eval(gridslam::eval::EvalArgs),
     /// Optimise a g2o pose graph (SE(2) or SE(3)).
     Posegraph(gridslam::graph::PosegraphArgs),
 }
 
-#[derive(Subcommand)]
-enum EvalCommand {
-    /// The official KITTI odometry metric (t_rel %, r_rel deg/100 m) plus per-frame errors.
-    Kitti(gridslam::eval::kitti::EvalKittiArgs),
-}
-
 fn main() {
     let cli = Cli::parse();
-    let result: gridslam::Result<()> = match cli.command {
-        Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(&args),
-        Command::Eval { which } => match which {
-            EvalCommand::Kitti(args) => gridslam::eval::kitti::run_eval_kitti(&args),
-        },
-        Command::Posegraph(args) => gridslam::graph::run_posegraph(&args),
+    let result: gridslam::Result<()> = match &cli.command {
+        Command::Run(args) => gridslam::pipeline::run2d::run(args),
+        Command::Config => gridslam::config::run_config(),
+        Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(args),
+        Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),
+        Command::Eval(args) => gridslam::eval::run_eval(args),
+        Command::Posegraph(args) => gridslam::graph::run_posegraph(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -9,7 +9,7 @@ use crate::matching::voxel::{NeighbourSearch, VoxelDownsampler, VoxelMap};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`ScanToMap`]; defaults suit a 2D indoor laser (see the config for 3D ones).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScanToMapParams {
     /// Voxel size (m) of the local map.
@@ -51,6 +51,7 @@ pub struct ScanToMapParams {
     pub map_min_point_spacing_m: f64,
     /// How correspondences are found in the map.
     pub neighbour_search: NeighbourSearch,
+    /// ICP settings (its gate is replaced by the adaptive threshold each scan).
     pub icp: IcpParams,
 }
 

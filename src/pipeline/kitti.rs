@@ -35,7 +35,7 @@ use std::time::Instant;
 
 /// KITTI odometry settings. Defaults follow KISS-ICP's KITTI configuration (max range 100 m,
 /// voxel 1 m, 20 points per voxel, initial σ 2 m, min motion 0.1 m).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct KittiConfig {
     /// Apply KISS-ICP's vertical-angle correction to every scan as it is read.
@@ -59,7 +59,7 @@ pub struct KittiConfig {
 /// Loop closing after the odometry: keyframe scans near an older keyframe are registered to
 /// it (the same generic ICP), and accepted pairs join the odometry chain in an SE(3) pose
 /// graph solved by `crate::graph::optimize`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct KittiLoopClosureConfig {
     /// Build and optimise the pose graph (off: the poses are the odometry's).
