@@ -294,11 +294,12 @@ impl Default for KittiConfig {
                     kernel_scale_fraction: 1.0 / 3.0,
                     convergence_translation_m: 1e-4,
                     convergence_rotation_rad: 1e-4,
-                    // 512-point chunks merged in order; one thread by default: on a shared
-                    // 2-core machine, spawning per iteration cost more than it saved (00:
-                    // 0.014 vs 0.026 s/frame). `threads = 0` uses every core, same result.
+                    // 512-point chunks merged in order; one thread by default: on the shared
+                    // 2-core machine, spawning threads per iteration did not pay (20-run
+                    // medians 0.0115 vs 0.0094 s/frame on 00). `threads = 0` uses every core;
+                    // the result is the same bit for bit.
                     parallel_chunk_points: 512,
-                    threads: 0,
+                    threads: 1,
                     // Exact: a search is skipped only when its answer cannot have changed.
                     reuse_correspondences: true,
                 },
