@@ -143,7 +143,7 @@ pub fn read_velodyne_bin_into(
     std::fs::File::open(path)
         .and_then(|mut f| f.read_to_end(bytes))
         .with_path(path)?;
-    if bytes.len() % 16 != 0 {
+    if !bytes.len().is_multiple_of(16) {
         return Err(Error::file(
             path,
             format!(
@@ -258,7 +258,9 @@ pub fn write_poses(path: &Path, poses: &[Rigid3]) -> Result<()> {
     crate::outputs::atomic::write_file(path, format_poses(poses).as_bytes())
 }
 
-/// Reads `Tr` (Velodyne → cam0, i.e. `T_cam0_velo`) from a KITTI `calib.txt`.
+/// Reads `Tr` (Velodyne → cam0, i.e. `T_cam0_velo`) from a KITTI `calib.txt`. The rotation is
+/// projected onto SO(3) (the file's 10-digit values are orthonormal only to ~1e-9), so that
+/// `Tr · Tr⁻¹` is the identity to machine precision.
 pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     for (i, line) in text.lines().enumerate() {
@@ -266,6 +268,7 @@ pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
         if tokens.next() == Some("Tr:") {
             let values: Vec<&str> = tokens.collect();
             return parse_3x4(&values)
+                .map(|tr| tr.renormalized())
                 .map_err(|msg| Error::file(path, format!("line {} (Tr:): {msg}", i + 1)));
         }
     }

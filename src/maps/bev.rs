@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// How the bird's-eye view is drawn.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct BevParams {
     /// Pixel size (m); grows when the map would exceed `max_side_px`.
@@ -249,8 +249,8 @@ mod tests {
         assert_eq!((r0, c1 - c0), (r1, 20));
         assert_eq!(*bev.image.get_pixel(c0, r0), turbo(0.0));
         assert_eq!(*bev.image.get_pixel(c1, r1), turbo(1.0));
-        // Turbo goes from blue-ish to red-ish.
-        assert!(turbo(0.0).0[2] > turbo(0.0).0[0] && turbo(1.0).0[0] > turbo(1.0).0[2]);
+        // Turbo runs from blue (low) to red (high).
+        assert!(turbo(0.2).0[2] > 2 * turbo(0.2).0[0] && turbo(0.9).0[0] > 2 * turbo(0.9).0[2]);
     }
 
     #[test]
