@@ -43,8 +43,16 @@ impl Config {
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
         section(&mut out, "loop_closure", &self.loop_closure);
-        section(&mut out, "loop_closure.candidates", &self.loop_closure.candidates);
-        section(&mut out, "loop_closure.optimizer", &self.loop_closure.optimizer);
+        section(
+            &mut out,
+            "loop_closure.candidates",
+            &self.loop_closure.candidates,
+        );
+        section(
+            &mut out,
+            "loop_closure.optimizer",
+            &self.loop_closure.optimizer,
+        );
         section(&mut out, "mapping", &self.mapping);
         section(&mut out, "texture", &self.texture);
         section(&mut out, "texture.calibration", &self.texture.calibration);

@@ -4,7 +4,9 @@
 
 use crate::error::Result;
 use crate::geometry::{Point, Rigid2};
-use crate::graph::loop_closure::{CandidateKind, LoopClosureConfig as CandidateConfig, loop_closure_candidates, positions};
+use crate::graph::loop_closure::{
+    CandidateKind, LoopClosureConfig as CandidateConfig, loop_closure_candidates, positions,
+};
 use crate::graph::{Edge, Kernel, OptimizerConfig, PoseGraph, Se2, optimize};
 use crate::matching::icp::{IcpParams, KdTarget, RobustKernel, align};
 use crate::matching::voxel::voxel_downsample;
@@ -181,14 +183,22 @@ pub fn submap_around(
     let mut points = Vec::new();
     for k in lo..=hi {
         let t_center_k = t_center_world.compose(&keyframe_poses[k]);
-        points.extend(scans_robot[keyframe_scans[k]].iter().map(|p| t_center_k.transform_point(p)));
+        points.extend(
+            scans_robot[keyframe_scans[k]]
+                .iter()
+                .map(|p| t_center_k.transform_point(p)),
+        );
     }
     KdTarget::new(voxel_downsample(&points, config.voxel_m))
 }
 
 /// Poses of every scan from optimised keyframe poses: each scan keeps its ICP offset to the
 /// keyframe at or before it.
-pub fn propagate_to_scans(icp_poses: &[Rigid2], keyframe_scans: &[usize], keyframe_optimized: &[Rigid2]) -> Vec<Rigid2> {
+pub fn propagate_to_scans(
+    icp_poses: &[Rigid2],
+    keyframe_scans: &[usize],
+    keyframe_optimized: &[Rigid2],
+) -> Vec<Rigid2> {
     let mut out = Vec::with_capacity(icp_poses.len());
     let mut k = 0;
     for (i, pose) in icp_poses.iter().enumerate() {
@@ -265,7 +275,11 @@ fn information(sigma_m: f64, sigma_rad: f64) -> Matrix3<f64> {
 
 /// Builds the keyframe pose graph from the ICP track, adds ICP-verified fixed-interval and
 /// proximity closures, optimises, and carries the result to every scan.
-pub fn close_loops(scans_robot: &[Vec<Point<2>>], icp_poses: &[Rigid2], config: &LoopClosureConfig) -> Result<LoopClosing> {
+pub fn close_loops(
+    scans_robot: &[Vec<Point<2>>],
+    icp_poses: &[Rigid2],
+    config: &LoopClosureConfig,
+) -> Result<LoopClosing> {
     let started = Instant::now();
     let keyframe_scans = select_keyframes(icp_poses, config);
     let icp_keyframes: Vec<Rigid2> = keyframe_scans.iter().map(|&i| icp_poses[i]).collect();
@@ -290,15 +304,25 @@ pub fn close_loops(scans_robot: &[Vec<Point<2>>], icp_poses: &[Rigid2], config: 
     let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut chi2_before = None;
     for _ in 0..config.rounds.max(1) {
-        let candidates: Vec<_> = loop_closure_candidates(&positions(&graph.poses), &config.candidates)
-            .into_iter()
-            .filter(|c| c.kind == CandidateKind::Interval || c.newer % config.proximity_stride.max(1) == 0)
-            .filter(|c| tried.insert((c.older, c.newer)))
-            .collect();
+        let candidates: Vec<_> =
+            loop_closure_candidates(&positions(&graph.poses), &config.candidates)
+                .into_iter()
+                .filter(|c| {
+                    c.kind == CandidateKind::Interval
+                        || c.newer % config.proximity_stride.max(1) == 0
+                })
+                .filter(|c| tried.insert((c.older, c.newer)))
+                .collect();
         if candidates.is_empty() {
             break;
         }
-        let verified = verify_all(scans_robot, &keyframe_scans, &graph.poses, &candidates, config);
+        let verified = verify_all(
+            scans_robot,
+            &keyframe_scans,
+            &graph.poses,
+            &candidates,
+            config,
+        );
         for (candidate, closure) in candidates.iter().zip(&verified) {
             match candidate.kind {
                 CandidateKind::Interval => report.fixed_interval.add(closure.is_some()),
@@ -349,13 +373,28 @@ fn verify_all(
     candidates: &[crate::graph::loop_closure::Candidate],
     config: &LoopClosureConfig,
 ) -> Vec<Option<VerifiedClosure>> {
-    let centers: Vec<usize> = candidates.iter().map(|c| c.older).collect::<BTreeSet<_>>().into_iter().collect();
+    let centers: Vec<usize> = candidates
+        .iter()
+        .map(|c| c.older)
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
     let submaps: Vec<KdTarget<2>> = in_two_halves(&centers, |&c| {
         submap_around(scans_robot, keyframe_scans, keyframe_poses, c, config)
     });
     let verify = |c: &crate::graph::loop_closure::Candidate| {
-        let target = &submaps[centers.binary_search(&c.older).expect("every centre has a submap")];
-        verify_candidate(scans_robot, keyframe_scans, keyframe_poses, target, c.older, c.newer, config)
+        let target = &submaps[centers
+            .binary_search(&c.older)
+            .expect("every centre has a submap")];
+        verify_candidate(
+            scans_robot,
+            keyframe_scans,
+            keyframe_poses,
+            target,
+            c.older,
+            c.newer,
+            config,
+        )
     };
     in_two_halves(candidates, verify)
 }

@@ -7,10 +7,10 @@ use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::ScanToMap;
-use crate::pipeline::loop_closing::{LoopClosing, close_loops};
 use crate::outputs::atomic::OutputDir;
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 use crate::outputs::{mapfiles, plot, tum};
+use crate::pipeline::loop_closing::{LoopClosing, close_loops};
 use std::path::{Path, PathBuf};
 
 /// `--format` values.
@@ -279,7 +279,10 @@ pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
 fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) -> Result<()> {
     let Some(frames) = &run.kinect else {
         if progress {
-            eprintln!("{}: no Kinect images, texture maps skipped", run.dataset_name);
+            eprintln!(
+                "{}: no Kinect images, texture maps skipped",
+                run.dataset_name
+            );
         }
         return Ok(());
     };
@@ -293,7 +296,11 @@ fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) ->
     for (name, poses, grid) in tracks {
         let pose_at = |t: f64| crate::odometry::interpolate_pose(&run.times_s, poses, t);
         let texture = crate::maps::texture::build_texture(frames, pose_at, grid, &config.texture)?;
-        crate::maps::texture::write_texture_png(&dir.join(format!("texture_{name}.png")), &texture, Some(grid))?;
+        crate::maps::texture::write_texture_png(
+            &dir.join(format!("texture_{name}.png")),
+            &texture,
+            Some(grid),
+        )?;
     }
     Ok(())
 }
@@ -334,10 +341,22 @@ fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
         },
     ];
     if let (Some(l), Some(map)) = (&run.loop_closing, &run.map_optimized) {
-        tum::write_tum_2d(&dir.join("trajectory_optimized.tum"), &run.times_s, &l.optimized)?;
+        tum::write_tum_2d(
+            &dir.join("trajectory_optimized.tum"),
+            &run.times_s,
+            &l.optimized,
+        )?;
         let opt_xy = xy(&l.optimized);
-        mapfiles::write_map_png(&dir.join("map_optimized.png"), map, &[(&opt_xy, COLOUR_OPTIMIZED)])?;
-        mapfiles::write_map_server(&dir.join("map_optimized.pgm"), &dir.join("map_optimized.yaml"), map)?;
+        mapfiles::write_map_png(
+            &dir.join("map_optimized.png"),
+            map,
+            &[(&opt_xy, COLOUR_OPTIMIZED)],
+        )?;
+        mapfiles::write_map_server(
+            &dir.join("map_optimized.pgm"),
+            &dir.join("map_optimized.yaml"),
+            map,
+        )?;
         crate::graph::g2o::write_g2o(&dir.join("posegraph.g2o"), &l.graph, None)?;
         tracks.push(plot::Track {
             label: "optimized".into(),

@@ -124,8 +124,9 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let ate_of = |poses: &[Rigid2]| ate::evaluate(&gt, &stamped(&run.times_s, poses)).ate_rmse_m;
     let ate_odometry_m = ate_of(&run.odometry);
     let ate_icp_m = ate_of(&run.icp);
-    // The best map and trajectory: the optimised ones once the pipeline has them.
-    let (best_name, best_poses, best_map) = ("icp", &run.icp, &run.map_icp);
+    let ate_optimized_m = run.optimized().map(ate_of);
+    // The best map and trajectory: the optimised ones when the back-end ran.
+    let (best_name, best_poses, best_map) = run.best();
     let map_report = crate::eval::map::evaluate(
         &CellMap::read_png(&gt_dir.join("occupancy.png"))?,
         &CellMap::from_grid(best_map),
@@ -156,7 +157,7 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let report = DemoReport {
         ate_odometry_m,
         ate_icp_m,
-        ate_optimized_m: None,
+        ate_optimized_m,
         iou_occupied: map_report.iou_occupied,
         iou_free: map_report.iou_free,
         texture_error,
