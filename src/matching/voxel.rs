@@ -162,9 +162,11 @@ pub struct VoxelMap<const D: usize> {
     /// A point closer than this (m) to a point already in its voxel is not added (KISS-ICP ≥ 1.0
     /// uses √(voxel² / max_points_per_voxel) so a voxel's points spread over it); 0 = off.
     pub min_point_spacing_m: f64,
-    voxels: HashMap<VoxelKey<D>, Vec<Point<D>>, FixedState>,
-    /// Voxel keys in first-insertion order.
-    order: Vec<VoxelKey<D>>,
+    /// Voxel key → index into `cells`.
+    index: HashMap<VoxelKey<D>, usize, FixedState>,
+    /// Voxels in first-insertion order, each with its points: iterating the map needs no
+    /// hashing (it is flattened for every kd-tree rebuild).
+    cells: Vec<(VoxelKey<D>, Vec<Point<D>>)>,
 }
 
 impl<const D: usize> VoxelMap<D> {
@@ -173,8 +175,8 @@ impl<const D: usize> VoxelMap<D> {
             voxel_m,
             max_points_per_voxel,
             min_point_spacing_m: 0.0,
-            voxels: HashMap::with_hasher(FixedState::default()),
-            order: Vec::new(),
+            index: HashMap::with_hasher(FixedState::default()),
+            cells: Vec::new(),
         }
     }
 
@@ -185,12 +187,12 @@ impl<const D: usize> VoxelMap<D> {
     }
 
     pub fn is_empty(&self) -> bool {
-        self.voxels.is_empty()
+        self.cells.is_empty()
     }
 
     /// Number of points in the map.
     pub fn len(&self) -> usize {
-        self.voxels.values().map(Vec::len).sum()
+        self.cells.iter().map(|(_, c)| c.len()).sum()
     }
 
     /// Adds world-frame points; a voxel already full ignores further points, and so does one
@@ -199,10 +201,12 @@ impl<const D: usize> VoxelMap<D> {
         let min_d2 = self.min_point_spacing_m * self.min_point_spacing_m;
         for p in points_world {
             let key = voxel_key(p, self.voxel_m);
-            let cell = self.voxels.entry(key).or_insert_with(|| {
-                self.order.push(key);
-                Vec::with_capacity(1)
+            let cells = &mut self.cells;
+            let i = *self.index.entry(key).or_insert_with(|| {
+                cells.push((key, Vec::with_capacity(1)));
+                cells.len() - 1
             });
+            let cell = &mut self.cells[i].1;
             let crowded = min_d2 > 0.0 && cell.iter().any(|q| (q - p).norm_squared() < min_d2);
             if cell.len() < self.max_points_per_voxel && !crowded {
                 cell.push(*p);
@@ -213,14 +217,14 @@ impl<const D: usize> VoxelMap<D> {
     /// Drops voxels whose first point is farther than `max_distance_m` from `center`.
     pub fn remove_far(&mut self, center: &Point<D>, max_distance_m: f64) {
         let max_d2 = max_distance_m * max_distance_m;
-        let voxels = &mut self.voxels;
-        self.order.retain(|key| {
-            let keep = voxels[key][0].metric_distance(center).powi(2) <= max_d2;
-            if !keep {
-                voxels.remove(key);
-            }
-            keep
-        });
+        let before = self.cells.len();
+        self.cells
+            .retain(|(_, points)| points[0].metric_distance(center).powi(2) <= max_d2);
+        if self.cells.len() != before {
+            self.index.clear();
+            self.index
+                .extend(self.cells.iter().enumerate().map(|(i, (key, _))| (*key, i)));
+        }
     }
 
     /// The nearest map point to `query` among the 3^D voxels around the query's voxel, and the
@@ -236,7 +240,7 @@ impl<const D: usize> VoxelMap<D> {
                 digits /= 3;
                 center[i] + offset
             });
-            let Some(cell) = self.voxels.get(&key) else {
+            let Some(cell) = self.index.get(&key).map(|&i| &self.cells[i].1) else {
                 continue;
             };
             for p in cell {
@@ -251,10 +255,11 @@ impl<const D: usize> VoxelMap<D> {
 
     /// All map points, in a reproducible order.
     pub fn points(&self) -> Vec<Point<D>> {
-        self.order
-            .iter()
-            .flat_map(|k| self.voxels[k].iter().copied())
-            .collect()
+        let mut points = Vec::with_capacity(self.cells.len());
+        for (_, cell) in &self.cells {
+            points.extend_from_slice(cell);
+        }
+        points
     }
 }
 

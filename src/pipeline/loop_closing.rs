@@ -45,6 +45,18 @@ pub struct LoopClosureConfig {
     pub odometry_sigma_m: f64,
     /// Standard deviation (rad) of odometry edges' rotation.
     pub odometry_sigma_rad: f64,
+    /// Also constrain consecutive keyframes by the wheel odometry (a second edge beside ICP's).
+    pub wheel_odometry_edges: bool,
+    /// Standard deviation (m) of wheel-odometry edges' translation.
+    pub wheel_sigma_m: f64,
+    /// Standard deviation (rad) of wheel-odometry edges' rotation.
+    pub wheel_sigma_rad: f64,
+    /// Cauchy kernel width on wheel-odometry edges, in units of their standard deviation.
+    pub wheel_kernel_width: f64,
+    /// Place the scans between keyframes by wheel odometry rather than by ICP: over a few
+    /// decimetres odometry is the smoother of the two (on ACES's short relations: 3.7 cm vs
+    /// 4.5 cm mean error).
+    pub wheel_offsets_between_keyframes: bool,
     /// Standard deviation (m) of loop-closure edges' translation.
     pub closure_sigma_m: f64,
     /// Standard deviation (rad) of loop-closure edges' rotation.
@@ -78,6 +90,11 @@ impl Default for LoopClosureConfig {
             max_prior_deviation_rad: 0.4,
             odometry_sigma_m: 0.02,
             odometry_sigma_rad: 0.005,
+            wheel_odometry_edges: false,
+            wheel_sigma_m: 0.05,
+            wheel_sigma_rad: 0.02,
+            wheel_kernel_width: 1.0,
+            wheel_offsets_between_keyframes: false,
             closure_sigma_m: 0.03,
             closure_sigma_rad: 0.01,
             closure_kernel_width: 3.0,
@@ -278,6 +295,7 @@ fn information(sigma_m: f64, sigma_rad: f64) -> Matrix3<f64> {
 pub fn close_loops(
     scans_robot: &[Vec<Point<2>>],
     icp_poses: &[Rigid2],
+    odometry_poses: &[Rigid2],
     config: &LoopClosureConfig,
 ) -> Result<LoopClosing> {
     let started = Instant::now();
@@ -288,9 +306,20 @@ pub fn close_loops(
         graph.add_pose(*pose);
     }
     let odometry_information = information(config.odometry_sigma_m, config.odometry_sigma_rad);
+    let wheel_information = information(config.wheel_sigma_m, config.wheel_sigma_rad);
     for k in 1..icp_keyframes.len() {
         let measurement = icp_keyframes[k - 1].between(&icp_keyframes[k]);
         graph.add_edge(Edge::new(k - 1, k, measurement, odometry_information));
+        if config.wheel_odometry_edges {
+            let (a, b) = (keyframe_scans[k - 1], keyframe_scans[k]);
+            let wheel = odometry_poses[a].between(&odometry_poses[b]);
+            // Robust: where the wheels slip (Intel's odometry turns badly) ICP's edge wins.
+            let mut edge = Edge::new(k - 1, k, wheel, wheel_information);
+            edge.kernel = Some(Kernel::Cauchy {
+                scale: config.wheel_kernel_width,
+            });
+            graph.add_edge(edge);
+        }
     }
     let closure_information = information(config.closure_sigma_m, config.closure_sigma_rad);
     let kernel = Kernel::Cauchy {
@@ -353,7 +382,12 @@ pub fn close_loops(
     report.rejected = report.fixed_interval.rejected + report.proximity.rejected;
     report.chi2_before = chi2_before.unwrap_or(0.0);
     report.chi2_after = graph.chi2();
-    let optimized = propagate_to_scans(icp_poses, &keyframe_scans, &graph.poses);
+    let offsets_from = if config.wheel_offsets_between_keyframes {
+        odometry_poses
+    } else {
+        icp_poses
+    };
+    let optimized = propagate_to_scans(offsets_from, &keyframe_scans, &graph.poses);
     report.seconds = started.elapsed().as_secs_f64();
     Ok(LoopClosing {
         optimized,

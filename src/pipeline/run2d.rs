@@ -178,7 +178,12 @@ pub fn slam(
 
     timer.start("graph");
     let loop_closing = match config.loop_closure.enabled {
-        true => Some(close_loops(&scans_robot, &icp, &config.loop_closure)?),
+        true => Some(close_loops(
+            &scans_robot,
+            &icp,
+            &odometry,
+            &config.loop_closure,
+        )?),
         false => None,
     };
 
