@@ -38,6 +38,9 @@ pub struct ScanToMapParams {
     /// the final fit uses only close pairs (0 = off). The wide first stage captures large
     /// prediction errors; the narrow one removes the pull of far, wrong pairs.
     pub refine_threshold_m: f64,
+    /// Before ICP on the whole (downsampled) scan, run it on every this-many-th point
+    /// (1 = off; only for scans of at least 64 × this many points).
+    pub sparse_stage_stride: usize,
     /// When the fit keeps fewer inliers than this fraction, the seed is doubted and ICP is
     /// retried from seeds turned by ±k·`retry_yaw_step_rad` (k = 1..=`retry_yaw_steps`) about
     /// the vertical axis; the fit with the most inliers wins (0 = never retry). Fast turns make
@@ -91,6 +94,7 @@ impl Default for ScanToMapParams {
             register_min_translation_m: 0.05,
             register_min_rotation_rad: 0.02,
             refine_threshold_m: 0.1,
+            sparse_stage_stride: 1,
             retry_inlier_fraction: 0.9,
             retry_yaw_step_rad: 0.04,
             retry_yaw_steps: 3,
@@ -275,7 +279,7 @@ impl<const D: usize> ScanToMap<D> {
         seed: &Rigid<D>,
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
-        let result = align(source, target, seed, icp_params);
+        let result = self.align_sparse_first(source, target, seed, icp_params);
         if self.params.refine_threshold_m <= 0.0
             || self.params.refine_threshold_m >= icp_params.max_correspondence_m
         {
@@ -289,6 +293,29 @@ impl<const D: usize> ScanToMap<D> {
         IcpResult {
             iterations: result.iterations + refined.iterations,
             ..refined
+        }
+    }
+
+    /// ICP on every `sparse_stage_stride`-th source point first, then on all of them from
+    /// there: when the seed is far off (the first frames, before the velocity is known), the
+    /// long slide to the basin is paid on a fraction of the points.
+    fn align_sparse_first<T: NearestNeighbours<D> + Sync>(
+        &self,
+        source: &[Point<D>],
+        target: &T,
+        seed: &Rigid<D>,
+        icp_params: &IcpParams,
+    ) -> IcpResult<D> {
+        let stride = self.params.sparse_stage_stride;
+        if stride <= 1 || source.len() < 64 * stride {
+            return align(source, target, seed, icp_params);
+        }
+        let sparse: Vec<Point<D>> = source.iter().step_by(stride).copied().collect();
+        let coarse = align(&sparse, target, seed, icp_params);
+        let full = align(source, target, &coarse.transform, icp_params);
+        IcpResult {
+            iterations: coarse.iterations + full.iterations,
+            ..full
         }
     }
 

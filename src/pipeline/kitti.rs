@@ -281,6 +281,9 @@ impl Default for KittiConfig {
                 register_min_translation_m: 0.0,
                 register_min_rotation_rad: 0.0,
                 refine_threshold_m: 0.0,
+                // First ICP on every 8th point: on 01 frame 1 (no velocity yet, highway speed)
+                // the slide to the basin took 75 full iterations, a third of the run.
+                sparse_stage_stride: 8,
                 retry_inlier_fraction: 0.0,
                 retry_yaw_step_rad: 0.04,
                 retry_yaw_steps: 3,
