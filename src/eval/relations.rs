@@ -80,32 +80,9 @@ pub struct RelationsReport {
 pub fn read_relations(path: &Path) -> Result<Vec<Relation>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     let mut relations = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let values: Vec<f64> = line
-            .split_whitespace()
-            .map(str::parse::<f64>)
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|e| Error::file(path, format!("line {}: {e}", i + 1)))?;
-        if values.len() != 8 {
-            return Err(Error::file(
-                path,
-                format!(
-                    "line {}: expected 8 values (t1 t2 x y z roll pitch yaw), found {}",
-                    i + 1,
-                    values.len()
-                ),
-            ));
-        }
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(Error::file(
-                path,
-                format!("line {}: non-finite value", i + 1),
-            ));
-        }
+    for (_, values) in
+        crate::dataset::numeric::parse_rows::<8>(path, &text, "t1 t2 x y z roll pitch yaw")?
+    {
         relations.push(Relation::from_xyz_rpy(
             values[0],
             values[1],

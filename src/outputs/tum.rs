@@ -52,37 +52,14 @@ pub fn write_tum_2d(path: &Path, times_s: &[f64], poses: &[Rigid2]) -> Result<()
 pub fn read_tum(path: &Path) -> Result<Vec<StampedPose>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     let mut poses = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let values: Vec<f64> = line
-            .split_whitespace()
-            .map(|v| v.parse::<f64>())
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|e| Error::file(path, format!("line {}: {e}", i + 1)))?;
-        if values.len() != 8 {
-            return Err(Error::file(
-                path,
-                format!(
-                    "line {}: expected 8 values (t x y z qx qy qz qw), found {}",
-                    i + 1,
-                    values.len()
-                ),
-            ));
-        }
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(Error::file(
-                path,
-                format!("line {}: non-finite value", i + 1),
-            ));
-        }
+    for (line_no, values) in
+        crate::dataset::numeric::parse_rows::<8>(path, &text, "t x y z qx qy qz qw")?
+    {
         let qn = (values[4..8].iter().map(|v| v * v).sum::<f64>()).sqrt();
         if qn < 1e-9 {
             return Err(Error::file(
                 path,
-                format!("line {}: zero quaternion", i + 1),
+                format!("line {line_no}: zero quaternion"),
             ));
         }
         poses.push(StampedPose {
