@@ -222,11 +222,13 @@ pub fn slam(
             serde_json::to_value(&l.report).map_err(Error::msg)?,
         );
     }
+    // The texture stage's own check: stamps present and both image folders there.
     let kinect = data.kinect.as_ref().and_then(|k| {
-        let has_images = crate::dataset::ece276a::disparity_png_path(&k.root, k.index, 1)
-            .parent()
-            .is_some_and(Path::is_dir);
-        has_images.then(|| crate::maps::texture::KinectFrames::from_dataset(k))
+        let stamps = crate::dataset::ece276a::Kinect {
+            disparity_time_stamps: k.disparity_time_stamps.clone(),
+            rgb_time_stamps: k.rgb_time_stamps.clone(),
+        };
+        crate::maps::texture::KinectFrames::discover(&k.root, k.index, Some(&stamps))
     });
     Ok(SlamRun {
         dataset_name: data.name.clone(),

@@ -16,13 +16,12 @@ use crate::config::Config;
 use crate::error::{Error, Result, WithPath};
 use crate::eval::{ate, map::CellMap};
 use crate::geometry::Rigid2;
-use crate::maps::OccupancyGrid;
-use crate::maps::texture::{self, GridGeometry, KinectFrames, TextureConfig};
+use crate::maps::texture::GridGeometry;
 use crate::outputs::atomic::OutputDir;
 use crate::outputs::report::StageTimer;
 use crate::outputs::tum::{StampedPose, read_tum};
 use crate::sim::{self, SimConfig, groundtruth};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `gridslam demo`.
 #[derive(clap::Args, Debug)]
@@ -60,30 +59,6 @@ fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
         .collect()
 }
 
-/// Builds and writes `texture_{name}.png` masked by `grid`'s free cells; returns the texture
-/// error against the ground truth.
-fn texture_for(
-    name: &str,
-    frames: &KinectFrames,
-    times_s: &[f64],
-    poses: &[Rigid2],
-    grid: &OccupancyGrid,
-    run_dir: &Path,
-    gt_dir: &Path,
-) -> Result<f64> {
-    let path = run_dir.join(format!("texture_{name}.png"));
-    if !path.exists() {
-        let map = texture::build_texture(
-            frames,
-            |t| crate::odometry::interpolate_pose(times_s, poses, t),
-            grid,
-            &TextureConfig::default(),
-        )?;
-        texture::write_texture_png(&path, &map, Some(grid))?;
-    }
-    groundtruth::groundtruth_texture_error(&path, GridGeometry::of(grid), gt_dir)
-}
-
 /// Runs `gridslam demo`.
 pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let started = std::time::Instant::now();
@@ -113,7 +88,6 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let index = sim_config.index;
     let config = Config::default();
     let data = crate::dataset::load_ece276a_with(&dataset_dir, index, &config.dataset)?;
-    let kinect = data.kinect.clone();
     let run_dir = out.file("run");
     std::fs::create_dir_all(&run_dir).with_path(&run_dir)?;
     let run =
@@ -126,31 +100,21 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let ate_icp_m = ate_of(&run.icp);
     let ate_optimized_m = run.optimized().map(ate_of);
     // The best map and trajectory: the optimised ones when the back-end ran.
-    let (best_name, best_poses, best_map) = run.best();
+    let (best_name, _, best_map) = run.best();
     let map_report = crate::eval::map::evaluate(
         &CellMap::read_png(&gt_dir.join("occupancy.png"))?,
         &CellMap::from_grid(best_map),
     );
-    let frames = kinect
-        .as_ref()
-        .map(KinectFrames::from_dataset)
-        .ok_or_else(|| Error::file(&dataset_dir, "the simulated dataset has no Kinect frames"))?;
-    texture_for(
-        "odometry",
-        &frames,
-        &run.times_s,
-        &run.odometry,
-        &run.map_odometry,
-        &run_dir,
-        &gt_dir,
-    )?;
-    let texture_error = texture_for(
-        best_name,
-        &frames,
-        &run.times_s,
-        best_poses,
-        best_map,
-        &run_dir,
+    // `gridslam run` wrote texture_{odometry,icp,optimized}.png (the simulator writes images).
+    if run.kinect.is_none() {
+        return Err(Error::file(
+            &dataset_dir,
+            "the simulated dataset has no Kinect images",
+        ));
+    }
+    let texture_error = groundtruth::groundtruth_texture_error(
+        &run_dir.join(format!("texture_{best_name}.png")),
+        GridGeometry::of(best_map),
         &gt_dir,
     )?;
     let target = out.commit()?;
