@@ -177,6 +177,7 @@ fn to_grid(map: &CellMap, origin_m: [f64; 2]) -> OccupancyGrid {
                 CellState::Unknown => 0.0,
             })
             .collect(),
+        hits: Vec::new(),
         unknown_band: 0.5,
     }
 }

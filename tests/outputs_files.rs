@@ -27,6 +27,7 @@ fn test_grid() -> OccupancyGrid {
         width,
         height,
         log_odds,
+        hits: Vec::new(),
         unknown_band: 0.1,
     }
 }

@@ -161,11 +161,12 @@ fn scan_ranges_match_the_true_pose() {
     let simulation = sim::simulate(&cfg).unwrap();
     let hokuyo = simulation.recording.hokuyo.as_ref().unwrap();
     // Robot still at the origin facing +x: LiDAR at (0.133, 0). Beam 540 (0°) runs along the
-    // south corridor to the east outer wall at x = 11.5.
+    // south corridor to the east outer wall at x = 11.5 (+ the half-cell face offset).
+    let offset = sim::world::FACE_OFFSET_M;
     let r = hokuyo.ranges[0][540];
-    assert!((r as f64 - (11.5 - 0.133)).abs() < 1e-4, "{r}");
-    // Beam 180 (−90°): the south wall at y = −1.5.
-    assert!((hokuyo.ranges[0][180] - 1.5).abs() < 1e-4);
+    assert!((r as f64 - (11.5 + offset - 0.133)).abs() < 1e-4, "{r}");
+    // Beam 180 (−90°): the south wall at y = −1.5 + offset.
+    assert!((hokuyo.ranges[0][180] as f64 - (1.5 - offset)).abs() < 1e-4);
     assert!(simulation.recording.kinect.is_none());
 }
 

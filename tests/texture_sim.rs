@@ -33,6 +33,7 @@ fn all_free(g: GridGeometry) -> OccupancyGrid {
         width: g.width,
         height: g.height,
         log_odds: vec![-5.0; g.width * g.height],
+        hits: Vec::new(),
         unknown_band: 1.0,
     }
 }

@@ -23,6 +23,9 @@ pub struct OccupancyGrid {
     pub height: usize,
     /// Row-major log-odds, `log_odds[row * width + col]`; 0 = unknown.
     pub log_odds: Vec<f32>,
+    /// Row-major count of beam endpoints that fell in each cell (what
+    /// [`OccupancyGrid::suppress_spill`] compares); empty for grids not built from scans.
+    pub hits: Vec<u32>,
     /// |log-odds| below this counts as unknown.
     pub unknown_band: f32,
 }
@@ -85,6 +88,10 @@ pub struct MappingConfig {
     pub min_rotation_rad: f64,
     /// Empty border (m) added whenever the grid grows.
     pub growth_margin_m: f64,
+    /// After mapping, an occupied cell with fewer beam endpoints than this fraction of its
+    /// busiest 8-neighbour becomes unknown: range noise scatters a few endpoints behind a wall
+    /// where no beam clears them (see `OccupancyGrid::suppress_spill`); 0 keeps every cell.
+    pub spill_min_hit_fraction: f64,
 }
 
 impl Default for MappingConfig {
@@ -99,6 +106,7 @@ impl Default for MappingConfig {
             min_translation_m: 0.1,
             min_rotation_rad: 0.05,
             growth_margin_m: 5.0,
+            spill_min_hit_fraction: 0.1,
         }
     }
 }
@@ -112,6 +120,7 @@ impl OccupancyGrid {
             width: 0,
             height: 0,
             log_odds: Vec::new(),
+            hits: Vec::new(),
             unknown_band: config.unknown_band as f32,
         }
     }
@@ -177,15 +186,18 @@ impl OccupancyGrid {
             )
         };
         let mut log_odds = vec![0.0f32; new_w * new_h];
+        let mut hits = vec![0u32; new_w * new_h];
         for row in 0..self.height {
-            let src = &self.log_odds[row * self.width..(row + 1) * self.width];
+            let src = row * self.width..(row + 1) * self.width;
             let start = (row + shift_r) * new_w + shift_c;
-            log_odds[start..start + self.width].copy_from_slice(src);
+            log_odds[start..start + self.width].copy_from_slice(&self.log_odds[src.clone()]);
+            hits[start..start + self.width].copy_from_slice(&self.hits[src]);
         }
         self.origin_m = new_origin;
         self.width = new_w;
         self.height = new_h;
         self.log_odds = log_odds;
+        self.hits = hits;
     }
 
     /// Integrates one scan: a Bresenham ray from `sensor_world` to each endpoint, free evidence
@@ -218,6 +230,40 @@ impl OccupancyGrid {
                 let delta = if c == ec && r == er { hit } else { miss };
                 *l = (*l + delta).clamp(lo, hi);
             });
+            self.hits[er as usize * width + ec as usize] += 1;
+        }
+    }
+
+    /// Turns occupied cells back to unknown whose endpoint count is below `min_fraction` of
+    /// the largest count among their 8 neighbours: range noise puts a few of the thousands of
+    /// endpoints on a wall cell into the cell behind it, which no beam ever crosses to clear
+    /// (the far side of an outer wall), so without this walls grow a ragged second row. Cells
+    /// with free evidence keep it; a grid without hit counts is left as it is.
+    pub fn suppress_spill(&mut self, min_fraction: f64) {
+        if min_fraction <= 0.0 || self.hits.len() != self.log_odds.len() {
+            return;
+        }
+        let (w, h) = (self.width, self.height);
+        let mut suppressed = Vec::new();
+        for row in 0..h {
+            for col in 0..w {
+                let i = row * w + col;
+                if self.log_odds[i] <= self.unknown_band {
+                    continue;
+                }
+                let mut strongest = 0u32;
+                for r in row.saturating_sub(1)..(row + 2).min(h) {
+                    for c in col.saturating_sub(1)..(col + 2).min(w) {
+                        strongest = strongest.max(self.hits[r * w + c]);
+                    }
+                }
+                if (self.hits[i] as f64) < min_fraction * strongest as f64 {
+                    suppressed.push(i);
+                }
+            }
+        }
+        for i in suppressed {
+            self.log_odds[i] = 0.0;
         }
     }
 }
@@ -253,6 +299,7 @@ pub fn build_map(
         grid.integrate_scan([s.x, s.y], &endpoints, config);
         last = Some(*pose);
     }
+    grid.suppress_spill(config.spill_min_hit_fraction);
     grid
 }
 
@@ -277,6 +324,29 @@ mod tests {
         assert_eq!(grid.state(c, r), CellState::Unknown);
         let (c, r) = grid.cell_of(-1.0, 0.0).unwrap();
         assert_eq!(grid.state(c, r), CellState::Unknown);
+    }
+
+    #[test]
+    fn spill_behind_a_wall_is_suppressed() {
+        // A wall at x = 2.025 m (the middle of a 5 cm cell) seen 200 times from the origin;
+        // one endpoint in 100 lands 5 cm behind it, where no beam ever passes.
+        let config = MappingConfig::default();
+        let mut grid = OccupancyGrid::new(&config);
+        for k in 0..200 {
+            let x = if k % 100 == 7 { 2.075 } else { 2.025 };
+            let endpoints: Vec<[f64; 2]> = (0..20).map(|i| [x, -0.5 + i as f64 * 0.05]).collect();
+            grid.integrate_scan([0.0, 0.0], &endpoints, &config);
+        }
+        let behind = grid.cell_of(2.075, 0.01).unwrap();
+        assert_eq!(grid.state(behind.0, behind.1), CellState::Occupied);
+        grid.suppress_spill(config.spill_min_hit_fraction);
+        let wall = grid.cell_of(2.025, 0.01).unwrap();
+        assert_eq!(grid.state(wall.0, wall.1), CellState::Occupied);
+        assert_eq!(grid.state(behind.0, behind.1), CellState::Unknown);
+        // The wall's end cells (fewer hits than their neighbours along the wall, but not
+        // below the fraction) stay.
+        let end = grid.cell_of(2.025, 0.46).unwrap();
+        assert_eq!(grid.state(end.0, end.1), CellState::Occupied);
     }
 
     #[test]

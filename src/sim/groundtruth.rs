@@ -194,6 +194,7 @@ pub fn read_groundtruth_occupancy(groundtruth_dir: &Path) -> Result<OccupancyGri
         width: g.width,
         height: g.height,
         log_odds,
+        hits: Vec::new(),
         unknown_band: 1.0,
     })
 }

@@ -320,9 +320,11 @@ mod tests {
             ..HokuyoConfig::default()
         };
         let scan = simulate_hokuyo(&traj, &faces, &[0.5], &config, &mut Rng::new(5));
-        // Beam at −90° (index 180 = 45°/0.25° after −135°): lidar at (0.133, 0) → wall y = −1.5.
+        // Beam at −90° (index 180 = 45°/0.25° after −135°): lidar at (0.133, 0) → the south
+        // wall at y = −1.5 + FACE_OFFSET_M.
         let r = scan.ranges[0][180];
-        assert!((r - 1.5).abs() < 1e-4, "{r}");
+        let wall_y = -1.5 + crate::sim::world::FACE_OFFSET_M;
+        assert!((r as f64 + wall_y).abs() < 1e-4, "{r}");
         assert_eq!(scan.ranges[0].len(), HOKUYO_BEAMS);
     }
 }

@@ -68,6 +68,13 @@ pub struct Face {
     pub color: Rgb,
 }
 
+/// Offset (m) of every wall and box face of the built-in worlds from the 5 cm map lattice
+/// (whose cell borders lie on multiples of 5 cm from the start pose). A face on a cell
+/// border would be split between the two cells by any range noise and belongs to neither
+/// in the ground truth; half a cell off, each face runs through the middle of one row of
+/// cells, so the ground-truth occupancy of the world is unambiguous.
+pub const FACE_OFFSET_M: f64 = 0.025;
+
 /// The names [`World::builtin`] knows.
 pub const BUILTIN_WORLDS: &[&str] = &["office", "hall"];
 
@@ -120,6 +127,21 @@ fn rect_walls(rect: Rect, gaps: &[(usize, f64, f64)], color: Rgb, walls: &mut Ve
 }
 
 impl World {
+    /// The world with every wall, box and the building outline moved by `[dx, dy]` (m); the
+    /// floor pattern and the route stay.
+    pub fn shifted(mut self, [dx, dy]: [f64; 2]) -> Self {
+        let shift_rect = |r: &mut Rect| *r = [r[0] + dx, r[1] + dy, r[2] + dx, r[3] + dy];
+        shift_rect(&mut self.interior);
+        for wall in &mut self.walls {
+            wall.a = [wall.a[0] + dx, wall.a[1] + dy];
+            wall.b = [wall.b[0] + dx, wall.b[1] + dy];
+        }
+        for bx in &mut self.boxes {
+            shift_rect(&mut bx.rect);
+        }
+        self
+    }
+
     /// A built-in world by name (see [`BUILTIN_WORLDS`]).
     pub fn builtin(name: &str) -> Option<World> {
         match name {
@@ -200,6 +222,7 @@ impl World {
                 [5.0, 0.0],
             ],
         }
+        .shifted([FACE_OFFSET_M; 2])
     }
 
     /// A smaller single-room world (8 m × 6 m) with four pillars, for quick experiments.
@@ -237,6 +260,7 @@ impl World {
                 [2.5, 0.0],
             ],
         }
+        .shifted([FACE_OFFSET_M; 2])
     }
 
     /// Every wall face: the walls and the four edges of each box.
@@ -343,13 +367,13 @@ mod tests {
     fn ray_hits_nearest_wall() {
         let w = World::office();
         let faces = w.faces();
-        // From the origin facing −y: the south outer wall at y = −1.5.
+        // From the origin facing −y: the south outer wall at y = −1.5 + FACE_OFFSET_M.
         let (t, _) = cast_ray(&faces, [0.0, 0.0], 0.0, -1.0).unwrap();
-        assert!((t - 1.5).abs() < 1e-12, "{t}");
+        assert!((t - (1.5 - FACE_OFFSET_M)).abs() < 1e-12, "{t}");
         // Facing +y from (0, 0): the west corridor pillar is at x ∈ [−1.05, −0.75], so the
         // first hit is the north outer wall at y = 7.5.
         let (t, _) = cast_ray(&faces, [0.0, 0.0], 0.0, 1.0).unwrap();
-        assert!((t - 7.5).abs() < 1e-12, "{t}");
+        assert!((t - (7.5 + FACE_OFFSET_M)).abs() < 1e-12, "{t}");
     }
 
     #[test]
