@@ -222,6 +222,70 @@ impl OccupancyGrid {
     }
 }
 
+/// Builds a map scan by scan with the motion filter: [`build_map`] over all scans at once, and
+/// the rerun recorder replaying the map's growth over time, share this one code path.
+pub struct MapBuilder<'c> {
+    grid: OccupancyGrid,
+    /// The pose of the last integrated scan (the motion filter's reference).
+    last: Option<crate::geometry::Rigid2>,
+    /// Scratch buffer: the current scan's endpoints in the world frame (m).
+    endpoints_world: Vec<[f64; 2]>,
+    /// The LiDAR origin in the robot frame (m).
+    sensor_robot: crate::geometry::Point<2>,
+    config: &'c MappingConfig,
+}
+
+impl<'c> MapBuilder<'c> {
+    /// An empty map; `sensor_robot` is the LiDAR origin in the robot frame (m).
+    pub fn new(sensor_robot: crate::geometry::Point<2>, config: &'c MappingConfig) -> Self {
+        Self {
+            grid: OccupancyGrid::new(config),
+            last: None,
+            endpoints_world: Vec::new(),
+            sensor_robot,
+            config,
+        }
+    }
+
+    /// Integrates one scan (valid endpoints in the robot frame) taken at `t_world_robot`,
+    /// unless the robot has not moved enough since the last integrated scan. Returns whether
+    /// the scan was integrated.
+    pub fn add_scan(
+        &mut self,
+        scan_robot: &[crate::geometry::Point<2>],
+        t_world_robot: &crate::geometry::Rigid2,
+    ) -> bool {
+        if let Some(prev) = self.last {
+            let moved = prev.between(t_world_robot);
+            if moved.translation.norm() < self.config.min_translation_m
+                && moved.rotation_angle() < self.config.min_rotation_rad
+            {
+                return false;
+            }
+        }
+        self.endpoints_world.clear();
+        self.endpoints_world.extend(scan_robot.iter().map(|p| {
+            let w = t_world_robot.transform_point(p);
+            [w.x, w.y]
+        }));
+        let s = t_world_robot.transform_point(&self.sensor_robot);
+        self.grid
+            .integrate_scan([s.x, s.y], &self.endpoints_world, self.config);
+        self.last = Some(*t_world_robot);
+        true
+    }
+
+    /// The map so far.
+    pub fn grid(&self) -> &OccupancyGrid {
+        &self.grid
+    }
+
+    /// The finished map.
+    pub fn into_grid(self) -> OccupancyGrid {
+        self.grid
+    }
+}
+
 /// Builds a map from scans and the poses they were taken at, with the motion filter.
 ///
 /// `scans_robot[i]` are the valid endpoints of scan i in the robot frame, `t_world_robot[i]`
@@ -232,28 +296,11 @@ pub fn build_map(
     sensor_robot: crate::geometry::Point<2>,
     config: &MappingConfig,
 ) -> OccupancyGrid {
-    let mut grid = OccupancyGrid::new(config);
-    let mut last: Option<crate::geometry::Rigid2> = None;
-    let mut endpoints = Vec::new();
+    let mut builder = MapBuilder::new(sensor_robot, config);
     for (scan, pose) in scans_robot.iter().zip(t_world_robot) {
-        if let Some(prev) = last {
-            let moved = prev.between(pose);
-            if moved.translation.norm() < config.min_translation_m
-                && moved.rotation_angle() < config.min_rotation_rad
-            {
-                continue;
-            }
-        }
-        endpoints.clear();
-        endpoints.extend(scan.iter().map(|p| {
-            let w = pose.transform_point(p);
-            [w.x, w.y]
-        }));
-        let s = pose.transform_point(&sensor_robot);
-        grid.integrate_scan([s.x, s.y], &endpoints, config);
-        last = Some(*pose);
+        builder.add_scan(scan, pose);
     }
-    grid
+    builder.into_grid()
 }
 
 #[cfg(test)]

@@ -593,6 +593,25 @@ fn map_frame(
     Ok(points)
 }
 
+/// The RGBA pixels of `texture`, north up (first row = the grid's top row); alpha 255 marks a
+/// textured cell, 0 an untextured one. With `free_mask` (same geometry as the texture), only
+/// cells the occupancy grid calls free keep their colour.
+pub fn texture_rgba_north_up(texture: &TextureMap, free_mask: Option<&OccupancyGrid>) -> Vec<u8> {
+    let g = texture.geometry;
+    let mut pixels = vec![0u8; g.width * g.height * 4];
+    for row in 0..g.height {
+        let image_row = g.height - 1 - row;
+        for col in 0..g.width {
+            let keep = free_mask.is_none_or(|m| m.state(col, row) == CellState::Free);
+            if let (true, Some(c)) = (keep, texture.color(col, row)) {
+                let k = 4 * (image_row * g.width + col);
+                pixels[k..k + 4].copy_from_slice(&[c[0], c[1], c[2], 255]);
+            }
+        }
+    }
+    pixels
+}
+
 /// Writes `texture` as an RGBA PNG, north up, atomically. With `free_mask`, only cells the
 /// occupancy grid calls free keep their colour (the grid must have the texture's geometry).
 pub fn write_texture_png(
@@ -609,17 +628,7 @@ pub fn write_texture_png(
             "texture and occupancy grid have different geometry",
         ));
     }
-    let mut pixels = vec![0u8; g.width * g.height * 4];
-    for row in 0..g.height {
-        let image_row = g.height - 1 - row;
-        for col in 0..g.width {
-            let keep = free_mask.is_none_or(|m| m.state(col, row) == CellState::Free);
-            if let (true, Some(c)) = (keep, texture.color(col, row)) {
-                let k = 4 * (image_row * g.width + col);
-                pixels[k..k + 4].copy_from_slice(&[c[0], c[1], c[2], 255]);
-            }
-        }
-    }
+    let pixels = texture_rgba_north_up(texture, free_mask);
     let image = image::RgbaImage::from_raw(g.width as u32, g.height as u32, pixels)
         .ok_or_else(|| Error::file(path, "texture size overflow"))?;
     crate::outputs::atomic::write_with(path, |tmp| {

@@ -810,6 +810,9 @@ pub struct KittiArgs {
     /// TOML file with a [KittiConfig] (unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Write an interactive rerun recording (needs the `rerun` cargo feature).
+    #[arg(long)]
+    pub rerun: Option<PathBuf>,
 }
 
 /// Reads a TOML config layered over [`KittiConfig::default`]: keys left out of a table keep the
@@ -841,6 +844,11 @@ fn merge_tables(base: &mut toml::Table, overrides: toml::Table) {
 }
 
 pub fn run_kitti(args: &KittiArgs) -> Result<()> {
+    if args.rerun.is_some() && !cfg!(feature = "rerun") {
+        return Err(Error::msg(
+            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
+        ));
+    }
     let mut config = load_config(args.config.as_deref())?;
     if args.no_vertical_correction {
         config.vertical_correction = false;
@@ -852,7 +860,8 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
         frames: args.frames,
         gt: args.gt.clone(),
         calib: args.calib.clone(),
-        build_map: args.out.is_some(),
+        // The recording shows the global map too.
+        build_map: args.out.is_some() || args.rerun.is_some(),
         config,
     };
     let run = run_sequence(&args.seq_dir, &options)?;
@@ -860,6 +869,13 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
         Some(out) => Some(write_outputs(&run, &args.seq_dir, &config, out)?),
         None => None,
     };
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        crate::outputs::recording::record_kitti_run(&run, &args.seq_dir, &config, path)?;
+        if !args.json {
+            println!("recording in {}", path.display());
+        }
+    }
     let summary = run.summary(out);
     if args.json {
         println!(

@@ -58,6 +58,8 @@ pub struct SlamRun {
     pub icp: Vec<Rigid2>,
     /// Valid scan endpoints in the robot frame (m).
     pub scans_robot: Vec<Vec<Point<2>>>,
+    /// The LiDAR origin in the robot frame (m): where the maps' rays start.
+    pub sensor_robot: Point<2>,
     /// The back-end's result (`None` when loop closing is off).
     pub loop_closing: Option<LoopClosing>,
     pub map_odometry: OccupancyGrid,
@@ -97,13 +99,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
         None => dataset::detect_format(&args.input)?,
     };
     let out = OutputDir::create(&args.out)?;
+    // Finished runs kept for the recording (only with --rerun).
+    let mut recorded: Vec<SlamRun> = Vec::new();
     match format {
         DatasetFormat::Carmen => {
             let mut timer = StageTimer::new();
             let data = timer.time("load", || {
                 dataset::load_carmen_with(&args.input, &config.dataset)
             })?;
-            process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+            if args.rerun.is_some() {
+                recorded.push(run);
+            }
         }
         DatasetFormat::Ece276a => {
             let indices = match args.dataset {
@@ -117,8 +124,19 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 })?;
                 let dir = out.file(&n.to_string());
                 std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
-                process_dataset(data, &config, &dir, timer, !args.quiet)?;
+                let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
+                if args.rerun.is_some() {
+                    recorded.push(run);
+                }
             }
+        }
+    }
+    // Before the output folder is committed: a failed recording fails the run.
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        crate::outputs::recording::record_slam_runs(&recorded, &config, path)?;
+        if !args.quiet {
+            eprintln!("wrote {}", path.display());
         }
     }
     let target = out.commit()?;
@@ -237,6 +255,7 @@ pub fn slam(
         odometry,
         icp,
         scans_robot,
+        sensor_robot,
         loop_closing,
         map_odometry,
         map_icp,
