@@ -256,3 +256,24 @@ fn rerun_flag_without_the_feature_is_refused() {
     let log = aces_prefix(dir.path(), 50);
     assert_clean_failure(&log, "--features rerun", &["--rerun", "x.rrd"]);
 }
+
+#[test]
+fn kitti_rerun_flag_without_the_feature_is_refused() {
+    if cfg!(feature = "rerun") {
+        return;
+    }
+    // Refused before the sequence is even looked at.
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("x.rrd");
+    let o = gridslam(&[
+        "kitti".as_ref(),
+        dir.path().join("no_sequence").as_os_str(),
+        "--rerun".as_ref(),
+        rrd.as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("--features rerun"), "{stderr}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

@@ -82,7 +82,7 @@ impl Recording<'_> {
 
     /// Sets the time of what is logged next: `time_s` since `start_s` on `scan_time`, and
     /// `index` on the index timeline.
-    fn set_time(&self, index_timeline: &str, index: usize, time_s: f64, start_s: f64) {
+    fn set_time(&self, index_timeline: &'static str, index: usize, time_s: f64, start_s: f64) {
         self.stream
             .set_duration_secs(TIMELINE_SCAN_TIME, time_s - start_s);
         self.stream
@@ -97,6 +97,10 @@ fn write_recording(
     name: &str,
     fill: impl FnOnce(&Recording) -> Result<()>,
 ) -> Result<()> {
+    // Parent folders are created, as for `--out`.
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::file(parent, e))?;
+    }
     crate::outputs::atomic::write_with(path, |tmp| {
         let stream = RecordingStreamBuilder::new("gridslam")
             .recording_name(name)
