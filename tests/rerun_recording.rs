@@ -30,6 +30,8 @@ struct Contents {
     temporal_rows: BTreeMap<String, usize>,
     /// (min, max) per timeline: nanoseconds for durations, the value for sequences.
     timelines: BTreeMap<String, (i64, i64)>,
+    /// Chunks of the blueprint store.
+    blueprint_chunks: usize,
 }
 
 impl Contents {
@@ -44,9 +46,14 @@ fn decode(path: &Path) -> Contents {
     for msg in DecoderApp::decode_lazy(file) {
         let msg = msg.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         contents.messages += 1;
-        let LogMsg::ArrowMsg(_, arrow) = &msg else {
+        // The file also holds the default blueprint (a store of its own).
+        let LogMsg::ArrowMsg(store, arrow) = &msg else {
             continue;
         };
+        if store.kind() != rerun::StoreKind::Recording {
+            contents.blueprint_chunks += 1;
+            continue;
+        }
         let chunk = Chunk::from_arrow_msg(arrow).unwrap();
         let entity = chunk.entity_path().to_string();
         *contents.rows.entry(entity.clone()).or_default() += chunk.num_rows();
@@ -133,6 +140,10 @@ fn simulated_ece_run_records_scans_trajectories_map_and_texture() {
     );
     assert_eq!(c.temporal_rows["/world/texture"], 1);
     assert!(c.messages > 10);
+    assert!(
+        c.blueprint_chunks > 0,
+        "the default blueprint is in the file"
+    );
 }
 
 #[test]

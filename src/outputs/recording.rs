@@ -22,9 +22,13 @@
 //! | `world/texture` | the floor texture of the best trajectory (RGBA `GridMap`) | last scan |
 //!
 //! KITTI (world = the Velodyne frame of the first frame): `world/scan` (every
-//! [`KITTI_POINT_STRIDE`]th point of each frame, re-read from disk), `world/sensor`
-//! (`T_world_velo`), `world/trajectory/{estimate,ground_truth}`, `world/loop_closures/{accepted,
-//! rejected}`, and `world/map` (the global voxel map) at the last frame.
+//! [`KITTI_POINT_STRIDE`]th point of each frame, re-read from disk) and `world/sensor`
+//! (`T_world_velo`) every frame; `world/trajectory/{estimate,ground_truth}` and
+//! `world/loop_closures/{accepted,rejected}` every [`KITTI_TRAJECTORY_INTERVAL_S`]; `world/map`
+//! (the global voxel map) at the last frame.
+//!
+//! 2D scans are logged with all their points (a few hundred a scan). The file also holds a
+//! default blueprint (rerun's automatic layout, time panel on `scan_time`).
 //!
 //! With several ECE datasets in one run, each dataset's entities sit under its own root,
 //! `{dataset}/world/...`.
@@ -43,6 +47,11 @@ use std::path::Path;
 /// trajectory strips and loop-closure segments (the last scan always gets one too). Each map
 /// snapshot is a full image, so this bounds the file size: ACES (~ 1100 s) gets ~ 220.
 pub const SNAPSHOT_INTERVAL_S: f64 = 5.0;
+
+/// KITTI: seconds of scan time between updates of the trajectory strips and loop-closure
+/// segments (a car covers ~ 10 m a second; 5 s would be too coarse). The map is logged once, at
+/// the last frame.
+pub const KITTI_TRAJECTORY_INTERVAL_S: f64 = 1.0;
 
 /// KITTI: every this-many-th point of each scan is logged (~ 12 000 of ~ 120 000 points,
 /// ~ 150 kB a frame): enough to see the scene, small enough for whole sequences.
@@ -102,8 +111,12 @@ fn write_recording(
         std::fs::create_dir_all(parent).map_err(|e| Error::file(parent, e))?;
     }
     crate::outputs::atomic::write_with(path, |tmp| {
+        // The default view follows scan time (rerun would otherwise pick a timeline itself).
+        let blueprint = rerun::blueprint::Blueprint::auto()
+            .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(TIMELINE_SCAN_TIME));
         let stream = RecordingStreamBuilder::new("gridslam")
             .recording_name(name)
+            .with_default_blueprint(blueprint)
             .save(tmp)
             .map_err(|e| Error::file(path, format!("cannot start the rerun recording: {e}")))?;
         // Wall-clock timelines would make every recording of the same run differ.
@@ -214,7 +227,10 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
                 )?;
             }
             log_closures(rec, &world, attempts, best, i)?;
-            rec.log(&format!("{world}/map"), &occupancy_grid_map(map.grid()))?;
+            // Nothing to show before the first integrated scan.
+            if map.grid().width > 0 {
+                rec.log(&format!("{world}/map"), &occupancy_grid_map(map.grid()))?;
+            }
         }
     }
     if let Some(frames) = &run.kinect {
@@ -402,7 +418,7 @@ pub fn record_kitti_run(
             )?;
             rec.log("world/sensor", &transform_of(t_world_velo))?;
             let last = i + 1 == n;
-            if run.times_s[i] - last_snapshot_s >= SNAPSHOT_INTERVAL_S || last {
+            if run.times_s[i] - last_snapshot_s >= KITTI_TRAJECTORY_INTERVAL_S || last {
                 last_snapshot_s = run.times_s[i];
                 let strip: Vec<[f32; 3]> = run.poses_velo[..=i]
                     .iter()
