@@ -146,6 +146,58 @@ fn simulated_ece_run_records_scans_trajectories_map_and_texture() {
     );
 }
 
+/// Copies every file under `from` into `to`, keeping relative paths.
+fn copy_tree(from: &Path, to: &Path) {
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            std::fs::create_dir_all(&target).unwrap();
+            copy_tree(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn several_ece_datasets_get_one_root_each() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    for index in [20, 21] {
+        let mut config = SimConfig {
+            duration_s: 5.0,
+            index,
+            ..SimConfig::default()
+        };
+        config.kinect.enabled = false;
+        let one = dir.path().join(format!("sim{index}"));
+        sim::write_simulation(&one, &sim::simulate(&config).unwrap()).unwrap();
+        // The ECE file names carry the index, so the two datasets share one folder.
+        std::fs::create_dir_all(data.join("data")).unwrap();
+        copy_tree(&one.join("data"), &data.join("data"));
+    }
+    let (out, rrd) = (dir.path().join("out"), dir.path().join("two.rrd"));
+    let o = gridslam(&[
+        "run",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--rerun",
+        rrd.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = decode(&rrd);
+    for root in ["/ece276a-20", "/ece276a-21"] {
+        for entity in ["world/scan", "world/map", "world/trajectory/icp"] {
+            let path = format!("{root}/{entity}");
+            assert!(c.has(&path), "{path} missing: {:?}", c.rows.keys());
+        }
+    }
+    assert!(!c.has("/world/scan"));
+}
+
 #[test]
 fn aces_prefix_records_loop_closures() {
     let dir = tempfile::tempdir().unwrap();

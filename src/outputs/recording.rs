@@ -45,7 +45,7 @@ use std::path::Path;
 
 /// Seconds of scan time between updates of the growing entities: occupancy-map snapshots,
 /// trajectory strips and loop-closure segments (the last scan always gets one too). Each map
-/// snapshot is a full image, so this bounds the file size: ACES (~ 1100 s) gets ~ 220.
+/// snapshot is a full image, so this bounds the file size: ACES (1366 s) gets 269, 56 MB in all.
 pub const SNAPSHOT_INTERVAL_S: f64 = 5.0;
 
 /// KITTI: seconds of scan time between updates of the trajectory strips and loop-closure
@@ -173,7 +173,15 @@ fn entity_name(name: &str) -> String {
 /// One 2D run under `root` (empty, or `name/`).
 fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) -> Result<()> {
     let n = run.times_s.len();
-    if n == 0 || run.odometry.len() != n || run.icp.len() != n || run.scans_robot.len() != n {
+    let optimized_len = run.optimized().map_or(n, <[Rigid2]>::len);
+    if n == 0
+        || [
+            run.odometry.len(),
+            run.icp.len(),
+            optimized_len,
+            run.scans_robot.len(),
+        ] != [n; 4]
+    {
         return Err(Error::file(
             rec.path,
             "recording: the run's trajectories and scans have different lengths",
@@ -429,7 +437,7 @@ pub fn record_kitti_run(
                     &line_strips([strip], COLOUR_OPTIMIZED),
                 )?;
                 if let Some(gt) = ground_truth {
-                    let strip: Vec<[f32; 3]> = gt[..=i.min(gt.len().saturating_sub(1))]
+                    let strip: Vec<[f32; 3]> = gt[..(i + 1).min(gt.len())]
                         .iter()
                         .map(|p| xyz3(&p.translation))
                         .collect();
