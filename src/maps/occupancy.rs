@@ -327,6 +327,14 @@ impl<'c> MapBuilder<'c> {
         &self.grid
     }
 
+    /// The map so far as [`MapBuilder::into_grid`] would finish it now (a spill-suppressed
+    /// copy): the recorder's snapshots, the last of which is the run's map.
+    pub fn snapshot(&self) -> OccupancyGrid {
+        let mut grid = self.grid.clone();
+        grid.suppress_spill(self.config.spill_min_hit_fraction);
+        grid
+    }
+
     /// The finished map, spill suppressed.
     pub fn into_grid(mut self) -> OccupancyGrid {
         self.grid.suppress_spill(self.config.spill_min_hit_fraction);
@@ -411,5 +419,30 @@ mod tests {
         let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
         assert_eq!(grid.log_odds[r * grid.width + c], before);
         assert!(grid.cell_of(-20.0, 15.0).is_some());
+    }
+
+    #[test]
+    fn last_snapshot_is_the_built_map() {
+        let config = MappingConfig::default();
+        // A wall at x = 2 m seen from three poses, the middle one too close to be integrated.
+        let scan: Vec<Point<2>> = (0..=40)
+            .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
+            .collect();
+        let scans = vec![scan.clone(), scan.clone(), scan];
+        let poses = [
+            Rigid2::identity(),
+            Rigid2::from_xy_yaw(0.01, 0.0, 0.0),
+            Rigid2::from_xy_yaw(0.5, 0.2, 0.1),
+        ];
+        let mut builder = MapBuilder::new(Point::<2>::zeros(), &config);
+        let integrated: Vec<bool> = scans
+            .iter()
+            .zip(&poses)
+            .map(|(s, p)| builder.add_scan(s, p))
+            .collect();
+        assert_eq!(integrated, [true, false, true]);
+        let built = build_map(&scans, &poses, Point::<2>::zeros(), &config);
+        assert_eq!(builder.snapshot(), built);
+        assert_eq!(builder.into_grid(), built);
     }
 }

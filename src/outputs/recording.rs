@@ -17,7 +17,7 @@
 //! | `world/scan` | the scan's points in the world frame (best trajectory) | every scan |
 //! | `world/robot` | `T_world_robot` of the best trajectory, with axes | every scan |
 //! | `world/trajectory/{odometry,icp,optimized}` | line strip up to the current time | every [`SNAPSHOT_INTERVAL_S`] |
-//! | `world/map` | occupancy grid (rerun `GridMap`, ROS values: 0–100 % occupied, 255 unknown) replayed along the best trajectory | every [`SNAPSHOT_INTERVAL_S`] |
+//! | `world/map` | occupancy grid (rerun `GridMap`, ROS values: 0–100 % occupied, 255 unknown) replayed along the best trajectory; the last snapshot is the run's best map | every [`SNAPSHOT_INTERVAL_S`] |
 //! | `world/loop_closures/{accepted,rejected}` | segments between the two scans' optimised poses | every [`SNAPSHOT_INTERVAL_S`] |
 //! | `world/texture` | the floor texture of the best trajectory (RGBA `GridMap`) | last scan |
 //!
@@ -237,7 +237,10 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
             log_closures(rec, &world, attempts, best, i)?;
             // Nothing to show before the first integrated scan.
             if map.grid().width > 0 {
-                rec.log(&format!("{world}/map"), &occupancy_grid_map(map.grid()))?;
+                rec.log(
+                    &format!("{world}/map"),
+                    &occupancy_grid_map(&map.snapshot()),
+                )?;
             }
         }
     }
