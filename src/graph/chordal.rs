@@ -14,7 +14,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::Rigid;
-use crate::graph::linear::{LinearSolverKind, SparseSolver};
+use crate::graph::linear::{LinearSolverKind, SparseSolver, number_variables};
 use crate::graph::sparse::BlockPattern;
 use crate::graph::{PoseGraph, PoseGroup};
 use crate::matching::kabsch::project_to_rotation;
@@ -26,24 +26,19 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
 ) -> Result<()> {
     graph.validate()?;
     let anchors = graph.anchors();
-    let mut var_of_pose = vec![None; graph.poses.len()];
-    let mut n_vars = 0;
-    for (k, v) in var_of_pose.iter_mut().enumerate() {
-        if anchors.binary_search(&k).is_err() {
-            *v = Some(n_vars);
-            n_vars += 1;
-        }
-    }
+    let kind = LinearSolverKind::default();
+    let (var_of_pose, pairs) = number_variables(
+        kind,
+        graph.poses.len(),
+        &anchors,
+        graph.edges.iter().map(|e| (e.from, e.to)),
+    )?;
+    let n_vars = var_of_pose.iter().flatten().count();
     if n_vars == 0 {
         return Ok(());
     }
-    let pairs: Vec<(usize, usize)> = graph
-        .edges
-        .iter()
-        .filter_map(|e| Some((var_of_pose[e.from]?, var_of_pose[e.to]?)))
-        .collect();
-    let pattern = BlockPattern::new(D, n_vars, &pairs);
-    let mut solver = LinearSolverKind::default().make()?;
+    let pattern = BlockPattern::with_triangle(D, n_vars, &pairs, kind.triangle());
+    let mut solver = kind.make()?;
     solver.analyse(&pattern)?;
     let weights: Vec<(f64, f64)> = graph
         .edges
@@ -167,10 +162,10 @@ fn add_off_diagonal<const D: usize>(
     vj: usize,
     m: &SMatrix<f64, D, D>,
 ) {
-    if let Some(slot) = pattern.slot(vi, vj) {
-        // add_block wants row-major; nalgebra's slice is column-major, i.e. mᵀ row-major.
-        let transposed = vi < vj;
-        pattern.add_block(values, slot, m.as_slice(), D, transposed);
+    // add_block wants row-major; nalgebra's slice is column-major, i.e. mᵀ = H[vj, vi]
+    // row-major.
+    if let Some(slot) = pattern.slot(vj, vi) {
+        pattern.add_block(values, slot, m.as_slice(), D);
     }
 }
 

@@ -2,11 +2,13 @@
 //! once ([`SparseSolver::analyse`]), then per iteration refactor the new values and solve.
 //!
 //! - [`QdldlSolver`]: `clarabel::qdldl` (AMD ordering, LDLᵀ, `update_values` + `refactor`).
-//! - `FaerSolver` (cargo feature `faer`): faer's sparse Cholesky with its cached symbolic
-//!   factorisation (simplicial or supernodal, chosen by faer).
+//! - `FaerSolver` (cargo feature `faer`): faer's supernodal sparse Cholesky with its cached
+//!   symbolic factorisation. It reads the lower triangle in the caller's variable order, so
+//!   callers number their block variables by [`LinearSolverKind::block_order`] (a
+//!   fill-reducing order) and nothing is permuted per iteration.
 
 use crate::error::{Error, Result};
-use crate::graph::sparse::BlockPattern;
+use crate::graph::sparse::{BlockPattern, Triangle};
 use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use serde::{Deserialize, Serialize};
@@ -40,6 +42,27 @@ impl LinearSolverKind {
         }
     }
 
+    /// The triangle this solver reads.
+    pub fn triangle(self) -> Triangle {
+        match self {
+            LinearSolverKind::Qdldl => Triangle::Upper,
+            LinearSolverKind::Faer => Triangle::Lower,
+        }
+    }
+
+    /// A fill-reducing elimination order of the `n_blocks` block variables coupled by
+    /// `pairs`: `order[k]` is the block eliminated k-th. Callers number variable
+    /// `order[k]` as k. faer: AMD on the block graph (36× fewer entries than the scalar
+    /// pattern in 3D; keeps each block's entries together, which makes good supernodes).
+    /// qdldl orders internally, so its order is the identity.
+    pub fn block_order(self, n_blocks: usize, pairs: &[(usize, usize)]) -> Result<Vec<usize>> {
+        match self {
+            #[cfg(feature = "faer")]
+            LinearSolverKind::Faer => faer_solver::block_amd_order(n_blocks, pairs),
+            _ => Ok((0..n_blocks).collect()),
+        }
+    }
+
     /// A fresh solver of this kind.
     pub fn make(self) -> Result<Box<dyn SparseSolver>> {
         match self {
@@ -54,13 +77,50 @@ impl LinearSolverKind {
     }
 }
 
+/// The block variables of a pose graph, numbered for `kind`: every pose except the sorted
+/// `anchors` is a variable, numbered in [`LinearSolverKind::block_order`]. Returns the
+/// variable of each pose (None for anchors) and the variable pairs of `edges` (pose index
+/// pairs; edges touching an anchor are left out).
+pub fn number_variables(
+    kind: LinearSolverKind,
+    n_poses: usize,
+    anchors: &[usize],
+    edges: impl Iterator<Item = (usize, usize)> + Clone,
+) -> Result<(Vec<Option<usize>>, Vec<(usize, usize)>)> {
+    let mut var_of_pose = vec![None; n_poses];
+    let mut n_vars = 0;
+    for (k, v) in var_of_pose.iter_mut().enumerate() {
+        if anchors.binary_search(&k).is_err() {
+            *v = Some(n_vars);
+            n_vars += 1;
+        }
+    }
+    let pairs_of = |var_of_pose: &[Option<usize>]| -> Vec<(usize, usize)> {
+        edges
+            .clone()
+            .filter_map(|(a, b)| Some((var_of_pose[a]?, var_of_pose[b]?)))
+            .collect()
+    };
+    let order = kind.block_order(n_vars, &pairs_of(&var_of_pose))?;
+    let mut renumber = vec![0; n_vars];
+    for (new, &old) in order.iter().enumerate() {
+        renumber[old] = new;
+    }
+    for v in var_of_pose.iter_mut().flatten() {
+        *v = renumber[*v];
+    }
+    let pairs = pairs_of(&var_of_pose);
+    Ok((var_of_pose, pairs))
+}
+
 /// A factorisation failed: the matrix is not (numerically) positive definite.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NotPositiveDefinite;
 
 /// Sparse SPD solver with a reusable symbolic analysis.
 pub trait SparseSolver {
-    /// Analyses the pattern (ordering, symbolic factorisation). Called once.
+    /// Analyses the pattern (symbolic factorisation; qdldl also orders). Called once. The
+    /// pattern must store [`LinearSolverKind::triangle`].
     fn analyse(&mut self, pattern: &BlockPattern) -> Result<()>;
     /// Numeric factorisation of the matrix with the analysed pattern and these values
     /// (upper triangle, in the pattern's order).
@@ -78,6 +138,9 @@ pub struct QdldlSolver {
 
 impl SparseSolver for QdldlSolver {
     fn analyse(&mut self, pattern: &BlockPattern) -> Result<()> {
+        if pattern.triangle != Triangle::Upper {
+            return Err(Error::msg("qdldl reads the upper triangle"));
+        }
         let n = pattern.dim();
         // Identity values: the pattern is symbolic here, the first real factor comes later.
         let mut values = vec![0.0; pattern.nnz()];
@@ -119,111 +182,143 @@ impl SparseSolver for QdldlSolver {
 mod faer_solver {
     use super::*;
     use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt::factor::LltRegularization;
+    use faer::sparse::linalg::SupernodalThreshold;
+    use faer::sparse::linalg::cholesky::supernodal::{
+        SupernodalLltRef, SymbolicSupernodalCholesky, factorize_supernodal_numeric_llt,
+    };
     use faer::sparse::linalg::cholesky::{
-        SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+        CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+        factorize_symbolic_cholesky,
     };
     use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
     use faer::{Conj, MatMut, Par, Side};
 
-    /// faer's sparse Cholesky (LLᵀ) with cached symbolic analysis.
+    /// faer's supernodal Cholesky (LLᵀ) of the lower triangle, in the given variable order,
+    /// with cached symbolic analysis.
     #[derive(Default)]
     pub struct FaerSolver {
         colptr: Vec<usize>,
         rowval: Vec<usize>,
+        /// Always supernodal (checked in `analyse`).
         symbolic: Option<SymbolicCholesky<usize>>,
         l_values: Vec<f64>,
         factor_buffer: Option<MemBuffer>,
         solve_buffer: Option<MemBuffer>,
     }
 
-    /// AMD on the block graph (36× fewer entries than the scalar pattern in 3D), expanded to
-    /// a scalar permutation that keeps each block's entries together (good supernodes).
-    fn block_amd_ordering(pattern: &BlockPattern) -> Result<(Vec<usize>, Vec<usize>)> {
-        let nb = pattern.n_blocks;
+    /// AMD on the block graph (see [`LinearSolverKind::block_order`]).
+    pub fn block_amd_order(n_blocks: usize, pairs: &[(usize, usize)]) -> Result<Vec<usize>> {
+        let pattern = BlockPattern::new(1, n_blocks, pairs);
         let (colptr, rowval) = pattern.block_csc();
-        let sym = SymbolicSparseColMatRef::new_checked(nb, nb, &colptr, None, &rowval);
-        let mut block_fwd = vec![0usize; nb];
-        let mut block_inv = vec![0usize; nb];
+        let sym = SymbolicSparseColMatRef::new_checked(n_blocks, n_blocks, &colptr, None, &rowval);
+        let mut forward = vec![0usize; n_blocks];
+        let mut inverse = vec![0usize; n_blocks];
         let mut buffer = MemBuffer::new(faer::sparse::linalg::amd::order_scratch::<usize>(
-            nb,
+            n_blocks,
             rowval.len(),
         ));
         faer::sparse::linalg::amd::order(
-            &mut block_fwd,
-            &mut block_inv,
+            &mut forward,
+            &mut inverse,
             sym,
             Default::default(),
             MemStack::new(&mut buffer),
         )
         .map_err(|e| Error::msg(format!("faer AMD ordering failed: {e:?}")))?;
-        let b = pattern.block;
-        let mut forward = vec![0usize; nb * b];
-        let mut inverse = vec![0usize; nb * b];
-        for (new_block, &old_block) in block_fwd.iter().enumerate() {
-            for k in 0..b {
-                forward[new_block * b + k] = old_block * b + k;
-                inverse[old_block * b + k] = new_block * b + k;
+        Ok(forward)
+    }
+
+    impl FaerSolver {
+        fn supernodal(&self) -> Option<&SymbolicSupernodalCholesky<usize>> {
+            match self.symbolic.as_ref()?.raw() {
+                SymbolicCholeskyRaw::Supernodal(s) => Some(s),
+                SymbolicCholeskyRaw::Simplicial(_) => None,
             }
         }
-        Ok((forward, inverse))
     }
 
     impl SparseSolver for FaerSolver {
         fn analyse(&mut self, pattern: &BlockPattern) -> Result<()> {
+            if pattern.triangle != Triangle::Lower {
+                return Err(Error::msg("faer's solver reads the lower triangle"));
+            }
             let n = pattern.dim();
             self.colptr = pattern.colptr.clone();
             self.rowval = pattern.rowval.clone();
-            let (forward, inverse) = block_amd_ordering(pattern)?;
-            let perm = faer::perm::PermRef::new_checked(&forward, &inverse, n);
+            // The caller already ordered the variables: an identity permutation (given as
+            // Custom, so that faer reads our lower triangle) and always supernodal, so that
+            // the numeric factorisation reads the matrix in place.
+            let identity: Vec<usize> = (0..n).collect();
+            let perm = faer::perm::PermRef::new_checked(&identity, &identity, n);
             let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.colptr, None, &self.rowval);
+            let params = CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+                ..Default::default()
+            };
             let symbolic = factorize_symbolic_cholesky(
                 sym,
-                Side::Upper,
+                Side::Lower,
                 SymmetricOrdering::Custom(perm),
-                Default::default(),
+                params,
             )
             .map_err(|e| Error::msg(format!("faer analysis failed: {e:?}")))?;
-            self.l_values = vec![0.0; symbolic.len_val()];
+            let SymbolicCholeskyRaw::Supernodal(supernodal) = symbolic.raw() else {
+                return Err(Error::msg(
+                    "faer analysis: expected a supernodal factorisation",
+                ));
+            };
+            self.l_values = vec![0.0; supernodal.len_val()];
             self.factor_buffer = Some(MemBuffer::new(
-                symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+                faer::sparse::linalg::cholesky::supernodal::factorize_supernodal_numeric_llt_scratch::<
+                    usize,
+                    f64,
+                >(supernodal, Par::Seq, Default::default()),
             ));
             self.solve_buffer = Some(MemBuffer::new(
-                symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+                supernodal.solve_in_place_scratch::<f64>(1, Par::Seq),
             ));
             self.symbolic = Some(symbolic);
             Ok(())
         }
 
         fn factor(&mut self, values: &[f64]) -> Result<(), NotPositiveDefinite> {
-            let symbolic = self.symbolic.as_ref().ok_or(NotPositiveDefinite)?;
-            let n = symbolic.nrows();
+            let n = self.colptr.len() - 1;
             let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.colptr, None, &self.rowval);
             let matrix = SparseColMatRef::new(sym, values);
-            let buffer = self.factor_buffer.as_mut().ok_or(NotPositiveDefinite)?;
-            symbolic
-                .factorize_numeric_llt::<f64>(
-                    &mut self.l_values,
-                    matrix,
-                    Side::Upper,
-                    Default::default(),
-                    Par::Seq,
-                    MemStack::new(buffer),
-                    Default::default(),
-                )
-                .map(|_| ())
-                .map_err(|_| NotPositiveDefinite)
+            let mut buffer = self.factor_buffer.take().ok_or(NotPositiveDefinite)?;
+            let mut l_values = std::mem::take(&mut self.l_values);
+            let symbolic = self.supernodal().ok_or(NotPositiveDefinite)?;
+            let result = factorize_supernodal_numeric_llt::<usize, f64>(
+                &mut l_values,
+                matrix,
+                LltRegularization::default(),
+                symbolic,
+                Par::Seq,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            );
+            self.l_values = l_values;
+            self.factor_buffer = Some(buffer);
+            result.map(|_| ()).map_err(|_| NotPositiveDefinite)
         }
 
         fn solve(&mut self, rhs: &mut [f64]) {
-            let (Some(symbolic), Some(buffer)) =
-                (self.symbolic.as_ref(), self.solve_buffer.as_mut())
-            else {
+            let Some(mut buffer) = self.solve_buffer.take() else {
                 return;
             };
-            let n = rhs.len();
-            let llt = faer::sparse::linalg::cholesky::LltRef::new(symbolic, &self.l_values);
-            let rhs_mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-            llt.solve_in_place_with_conj(Conj::No, rhs_mat, Par::Seq, MemStack::new(buffer));
+            if let Some(symbolic) = self.supernodal() {
+                let n = rhs.len();
+                let llt = SupernodalLltRef::new(symbolic, &self.l_values);
+                let rhs_mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+                llt.solve_in_place_with_conj(
+                    Conj::No,
+                    rhs_mat,
+                    Par::Seq,
+                    MemStack::new(&mut buffer),
+                );
+            }
+            self.solve_buffer = Some(buffer);
         }
     }
 }
@@ -234,15 +329,20 @@ mod tests {
 
     fn check_solver(kind: LinearSolverKind) {
         // Tridiagonal SPD 2×2-block matrix.
-        let p = BlockPattern::new(2, 3, &[(0, 1), (1, 2)]);
+        let pairs = [(0, 1), (1, 2)];
+        let p = BlockPattern::with_triangle(2, 3, &pairs, kind.triangle());
         let mut values = vec![0.0; p.nnz()];
         let diag = [4.0, 1.0, 1.0, 4.0];
         let off = [-1.0, 0.0, 0.5, -1.0];
         for b in 0..3 {
-            p.add_block(&mut values, p.slot(b, b).unwrap(), &diag, 2, false);
+            p.add_block(&mut values, p.slot(b, b).unwrap(), &diag, 2);
         }
-        p.add_block(&mut values, p.slot(0, 1).unwrap(), &off, 2, false);
-        p.add_block(&mut values, p.slot(1, 2).unwrap(), &off, 2, false);
+        p.add_block(&mut values, p.slot(0, 1).unwrap(), &off, 2);
+        p.add_block(&mut values, p.slot(1, 2).unwrap(), &off, 2);
+        let order = kind.block_order(3, &pairs).unwrap();
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, vec![0, 1, 2]);
         let x_true = [1.0, -2.0, 0.5, 3.0, -1.0, 2.0];
         let mut rhs = p.multiply(&values, &x_true);
         let mut solver = kind.make().unwrap();

@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
-use crate::graph::linear::{LinearSolverKind, SparseSolver};
+use crate::graph::linear::{LinearSolverKind, SparseSolver, number_variables};
 use crate::graph::sparse::{BlockPattern, BlockSlot};
 use crate::graph::{Kernel, PoseGraph};
 use serde::{Deserialize, Serialize};
@@ -113,22 +113,20 @@ struct Problem {
 }
 
 impl Problem {
-    fn new<G: PoseGroup>(graph: &PoseGraph<G>, cost: Cost) -> Result<Self> {
+    fn new<G: PoseGroup>(
+        graph: &PoseGraph<G>,
+        cost: Cost,
+        solver: LinearSolverKind,
+    ) -> Result<Self> {
         let anchors = graph.anchors();
-        let mut var_of_pose = vec![None; graph.poses.len()];
-        let mut n_vars = 0;
-        for (k, v) in var_of_pose.iter_mut().enumerate() {
-            if anchors.binary_search(&k).is_err() {
-                *v = Some(n_vars);
-                n_vars += 1;
-            }
-        }
-        let pairs: Vec<(usize, usize)> = graph
-            .edges
-            .iter()
-            .filter_map(|e| Some((var_of_pose[e.from]?, var_of_pose[e.to]?)))
-            .collect();
-        let pattern = BlockPattern::new(G::DOF, n_vars, &pairs);
+        let (var_of_pose, pairs) = number_variables(
+            solver,
+            graph.poses.len(),
+            &anchors,
+            graph.edges.iter().map(|e| (e.from, e.to)),
+        )?;
+        let n_vars = var_of_pose.iter().flatten().count();
+        let pattern = BlockPattern::with_triangle(G::DOF, n_vars, &pairs, solver.triangle());
         let mut terms = Vec::with_capacity(graph.edges.len());
         for (k, e) in graph.edges.iter().enumerate() {
             let var_from = var_of_pose[e.from];
@@ -157,6 +155,7 @@ impl Problem {
                 var_to,
                 slot_from: var_from.and_then(|v| pattern.slot(v, v)),
                 slot_to: var_to.and_then(|v| pattern.slot(v, v)),
+                // H[from, to] = J_fromᵀ J_to.
                 slot_between: match (var_from, var_to) {
                     (Some(a), Some(b)) => pattern.slot(a, b),
                     _ => None,
@@ -271,17 +270,16 @@ impl Problem {
                     continue;
                 };
                 jtj(jac, jac, rows, dof, w, &mut block);
-                self.pattern.add_block(values, slot, &block, MAX_DOF, false);
+                self.pattern.add_block(values, slot, &block, MAX_DOF);
                 for c in 0..dof {
                     let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
                     gradient[var * dof + c] += w * g;
                 }
             }
-            if let (Some(slot), Some(vf), Some(vt)) = (t.slot_between, t.var_from, t.var_to) {
-                // H[from, to] = w J_fromᵀ J_to; the slot's row block is the smaller variable.
+            if let Some(slot) = t.slot_between {
+                // H[from, to] = w J_fromᵀ J_to.
                 jtj(&lin.jac_from, &lin.jac_to, rows, dof, w, &mut block);
-                self.pattern
-                    .add_block(values, slot, &block, MAX_DOF, vf > vt);
+                self.pattern.add_block(values, slot, &block, MAX_DOF);
             }
         }
     }
@@ -330,7 +328,7 @@ pub fn optimize<G: PoseGroup>(
     graph.validate()?;
     let start = Instant::now();
     let chi2_initial = graph.chi2();
-    let problem = Problem::new(graph, config.cost)?;
+    let problem = Problem::new(graph, config.cost, config.linear_solver)?;
     let mut solver = config.linear_solver.make()?;
     let n = problem.pattern.dim();
     let mut report = OptimizeReport {

@@ -1,47 +1,76 @@
-//! The fixed sparsity pattern of block normal equations, as the upper triangle of a CSC
-//! matrix. Built once per graph; each iteration only refills the value array, so the linear
-//! solver can keep its symbolic analysis (ordering, elimination tree) across iterations.
+//! The fixed sparsity pattern of block normal equations, as one triangle of a CSC matrix.
+//! Built once per graph; each iteration only refills the value array, so the linear solver
+//! can keep its symbolic analysis (ordering, elimination tree) across iterations.
 
 // Index loops over small dense blocks read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-/// Upper-triangular CSC pattern of a symmetric matrix made of `block`×`block` blocks.
+/// Which triangle of the symmetric matrix the CSC arrays hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Triangle {
+    /// Row ≤ column (qdldl's input).
+    #[default]
+    Upper,
+    /// Row ≥ column (faer's supernodal factorisation reads the lower triangle).
+    Lower,
+}
+
+/// One triangle (incl. the diagonal) of a symmetric CSC matrix made of `block`×`block`
+/// blocks.
 #[derive(Clone, Debug)]
 pub struct BlockPattern {
     /// Block size (the tangent dimension, or D for the chordal linear problems).
     pub block: usize,
     /// Number of block rows/columns.
     pub n_blocks: usize,
+    /// Which triangle is stored.
+    pub triangle: Triangle,
     /// CSC column pointers (length `n + 1`, n = block · n_blocks).
     pub colptr: Vec<usize>,
     /// CSC row indices, sorted within each column.
     pub rowval: Vec<usize>,
-    /// For each block column: the block rows present (ascending, the diagonal last).
+    /// For each block column: the block rows present, ascending (the diagonal is last for
+    /// [`Triangle::Upper`], first for [`Triangle::Lower`]).
     col_blocks: Vec<Vec<usize>>,
 }
 
-/// Where one block sits in the pattern: block column and position within it.
+/// Where one block H[a, b] sits in the pattern: block column, position within it, and
+/// whether the stored block is H[a, b]ᵀ (when (a, b) lies in the other triangle).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BlockSlot {
     pub col: usize,
     pub pos: usize,
     pub diagonal: bool,
+    pub transposed: bool,
 }
 
 impl BlockPattern {
-    /// Pattern with all diagonal blocks plus the off-diagonal blocks of `pairs` (unordered,
-    /// duplicates allowed, a == b ignored).
+    /// Upper-triangular pattern with all diagonal blocks plus the off-diagonal blocks of
+    /// `pairs` (unordered, duplicates allowed, a == b ignored).
     pub fn new(block: usize, n_blocks: usize, pairs: &[(usize, usize)]) -> Self {
+        Self::with_triangle(block, n_blocks, pairs, Triangle::Upper)
+    }
+
+    /// As [`BlockPattern::new`], storing `triangle`.
+    pub fn with_triangle(
+        block: usize,
+        n_blocks: usize,
+        pairs: &[(usize, usize)],
+        triangle: Triangle,
+    ) -> Self {
         let mut col_blocks: Vec<Vec<usize>> = vec![Vec::new(); n_blocks];
         for &(a, b) in pairs {
             if a != b {
-                col_blocks[a.max(b)].push(a.min(b));
+                match triangle {
+                    Triangle::Upper => col_blocks[a.max(b)].push(a.min(b)),
+                    Triangle::Lower => col_blocks[a.min(b)].push(a.max(b)),
+                }
             }
         }
         for (col, rows) in col_blocks.iter_mut().enumerate() {
+            rows.push(col);
             rows.sort_unstable();
             rows.dedup();
-            rows.push(col);
         }
         let n = block * n_blocks;
         let mut colptr = Vec::with_capacity(n + 1);
@@ -50,8 +79,12 @@ impl BlockPattern {
         for (bj, rows) in col_blocks.iter().enumerate() {
             for cc in 0..block {
                 for &bi in rows {
-                    let count = if bi == bj { cc + 1 } else { block };
-                    rowval.extend((0..count).map(|rr| bi * block + rr));
+                    let range = match (bi == bj, triangle) {
+                        (false, _) => 0..block,
+                        (true, Triangle::Upper) => 0..cc + 1,
+                        (true, Triangle::Lower) => cc..block,
+                    };
+                    rowval.extend(range.map(|rr| bi * block + rr));
                 }
                 colptr.push(rowval.len());
             }
@@ -59,14 +92,15 @@ impl BlockPattern {
         Self {
             block,
             n_blocks,
+            triangle,
             colptr,
             rowval,
             col_blocks,
         }
     }
 
-    /// The block-level pattern (one entry per block, upper triangle incl. the diagonal) as
-    /// CSC (colptr, rowval): for orderings computed on the block graph.
+    /// The block-level pattern (one entry per block, the stored triangle incl. the
+    /// diagonal) as CSC (colptr, rowval).
     pub fn block_csc(&self) -> (Vec<usize>, Vec<usize>) {
         let mut colptr = Vec::with_capacity(self.n_blocks + 1);
         let mut rowval = Vec::new();
@@ -87,42 +121,58 @@ impl BlockPattern {
         self.rowval.len()
     }
 
-    /// The slot of block (a, b) (either order); None when it is not in the pattern.
+    /// The slot of block H[a, b]; None when it is not in the pattern.
     pub fn slot(&self, a: usize, b: usize) -> Option<BlockSlot> {
-        let (row, col) = (a.min(b), a.max(b));
+        let (row, col) = match self.triangle {
+            Triangle::Upper => (a.min(b), a.max(b)),
+            Triangle::Lower => (a.max(b), a.min(b)),
+        };
         let pos = self.col_blocks.get(col)?.binary_search(&row).ok()?;
         Some(BlockSlot {
             col,
             pos,
             diagonal: row == col,
+            transposed: row != a,
         })
     }
 
-    /// Index into the value array of entry (rr, cc) of the block at `slot` (upper part only
-    /// for diagonal blocks: rr ≤ cc).
+    /// Offset of entry (rr, ·) of the slot's block within scalar column `cc` of its block
+    /// column, relative to that column's start (diagonal blocks: stored triangle only).
     #[inline]
-    pub fn value_index(&self, slot: BlockSlot, rr: usize, cc: usize) -> usize {
-        self.colptr[slot.col * self.block + cc] + slot.pos * self.block + rr
+    fn offset_in_column(&self, slot: BlockSlot, rr: usize, cc: usize) -> usize {
+        let b = self.block;
+        match self.triangle {
+            // Full blocks above, the diagonal block (rows 0..=cc) last.
+            Triangle::Upper => slot.pos * b + rr,
+            // The diagonal block (rows cc..b) first, then full blocks.
+            Triangle::Lower if slot.diagonal => rr - cc,
+            Triangle::Lower => (b - cc) + (slot.pos - 1) * b + rr,
+        }
     }
 
-    /// Adds the block `m` (row-major, `stride` columns per row) as H[row-block, col-block] of
-    /// the slot. Off-diagonal slots store the block with the smaller index as the row, so a
-    /// block given for (larger, smaller) must be passed transposed (`transposed = true`).
+    /// Index into the value array of entry (rr, cc) of the block stored at `slot` (diagonal
+    /// blocks: only the stored triangle, rr ≤ cc for upper, rr ≥ cc for lower).
     #[inline]
-    pub fn add_block(
-        &self,
-        values: &mut [f64],
-        slot: BlockSlot,
-        m: &[f64],
-        stride: usize,
-        transposed: bool,
-    ) {
+    pub fn value_index(&self, slot: BlockSlot, rr: usize, cc: usize) -> usize {
+        self.colptr[slot.col * self.block + cc] + self.offset_in_column(slot, rr, cc)
+    }
+
+    /// Adds the block `m` = H[a, b] (row-major, `stride` columns per row) at the slot of
+    /// (a, b), transposing it when the slot says so. For diagonal slots only the stored
+    /// triangle of `m` is read.
+    #[inline]
+    pub fn add_block(&self, values: &mut [f64], slot: BlockSlot, m: &[f64], stride: usize) {
         let b = self.block;
         for cc in 0..b {
-            let base = self.colptr[slot.col * b + cc] + slot.pos * b;
-            let rows = if slot.diagonal { cc + 1 } else { b };
-            for rr in 0..rows {
-                let v = if transposed {
+            let start = self.colptr[slot.col * b + cc];
+            let rows = match (slot.diagonal, self.triangle) {
+                (false, _) => 0..b,
+                (true, Triangle::Upper) => 0..cc + 1,
+                (true, Triangle::Lower) => cc..b,
+            };
+            let base = start + self.offset_in_column(slot, rows.start, cc) - rows.start;
+            for rr in rows {
+                let v = if slot.transposed {
                     m[cc * stride + rr]
                 } else {
                     m[rr * stride + cc]
@@ -134,10 +184,15 @@ impl BlockPattern {
 
     /// Indices in the value array of the diagonal entries (for Levenberg-Marquardt damping).
     pub fn diagonal_indices(&self) -> Vec<usize> {
-        (0..self.dim()).map(|c| self.colptr[c + 1] - 1).collect()
+        (0..self.dim())
+            .map(|c| match self.triangle {
+                Triangle::Upper => self.colptr[c + 1] - 1,
+                Triangle::Lower => self.colptr[c],
+            })
+            .collect()
     }
 
-    /// y = H x using the upper triangle (for tests and residual checks).
+    /// y = H x from the stored triangle (for tests and residual checks).
     pub fn multiply(&self, values: &[f64], x: &[f64]) -> Vec<f64> {
         let mut y = vec![0.0; self.dim()];
         for c in 0..self.dim() {
@@ -167,31 +222,58 @@ mod tests {
         }
         assert!(p.slot(1, 2).is_none());
         let s = p.slot(2, 0).unwrap();
-        assert_eq!((s.col, s.pos, s.diagonal), (2, 0, false));
+        assert_eq!(
+            (s.col, s.pos, s.diagonal, s.transposed),
+            (2, 0, false, true)
+        );
+        let lower = BlockPattern::with_triangle(2, 3, &[(2, 0), (0, 1), (1, 0)], Triangle::Lower);
+        for c in 0..lower.dim() {
+            let rows = &lower.rowval[lower.colptr[c]..lower.colptr[c + 1]];
+            assert!(rows.windows(2).all(|w| w[0] < w[1]));
+            assert_eq!(rows[0], c);
+        }
+        let s = lower.slot(2, 0).unwrap();
+        assert_eq!(
+            (s.col, s.pos, s.diagonal, s.transposed),
+            (0, 2, false, false)
+        );
     }
 
     #[test]
     fn add_block_and_multiply_match_dense() {
-        // 2 blocks of size 2: H = [[A, B], [Bᵀ, C]].
-        let p = BlockPattern::new(2, 2, &[(0, 1)]);
-        let mut values = vec![0.0; p.nnz()];
+        // 2 blocks of size 2: H = [[A, B], [Bᵀ, C]], B given as H[0, 1] or as H[1, 0] = Bᵀ.
         let a = [4.0, 1.0, 1.0, 3.0];
         let b = [0.5, -1.0, 2.0, 0.25];
+        let b_t = [0.5, 2.0, -1.0, 0.25];
         let c = [5.0, 0.0, 0.0, 6.0];
-        p.add_block(&mut values, p.slot(0, 0).unwrap(), &a, 2, false);
-        p.add_block(&mut values, p.slot(1, 1).unwrap(), &c, 2, false);
-        p.add_block(&mut values, p.slot(0, 1).unwrap(), &b, 2, false);
-        let x = [1.0, 2.0, 3.0, 4.0];
-        let y = p.multiply(&values, &x);
         let dense = [
             [4.0, 1.0, 0.5, -1.0],
             [1.0, 3.0, 2.0, 0.25],
             [0.5, 2.0, 5.0, 0.0],
             [-1.0, 0.25, 0.0, 6.0],
         ];
-        for r in 0..4 {
-            let expect: f64 = (0..4).map(|k| dense[r][k] * x[k]).sum();
-            assert!((y[r] - expect).abs() < 1e-12);
+        let x = [1.0, 2.0, 3.0, 4.0];
+        for triangle in [Triangle::Upper, Triangle::Lower] {
+            for off in [(0, 1, &b), (1, 0, &b_t)] {
+                let p = BlockPattern::with_triangle(2, 2, &[(0, 1)], triangle);
+                let mut values = vec![0.0; p.nnz()];
+                p.add_block(&mut values, p.slot(0, 0).unwrap(), &a, 2);
+                p.add_block(&mut values, p.slot(1, 1).unwrap(), &c, 2);
+                p.add_block(&mut values, p.slot(off.0, off.1).unwrap(), off.2, 2);
+                let y = p.multiply(&values, &x);
+                for r in 0..4 {
+                    let expect: f64 = (0..4).map(|k| dense[r][k] * x[k]).sum();
+                    assert!((y[r] - expect).abs() < 1e-12, "{triangle:?} {off:?}");
+                }
+                for (rr, cc) in [(0, 0), (1, 1), (0, 1), (1, 0)] {
+                    let s = p.slot(1, 0).unwrap();
+                    let (r, c) = if s.transposed { (cc, rr) } else { (rr, cc) };
+                    assert_eq!(values[p.value_index(s, rr, cc)], dense[2 + r][c]);
+                }
+                for d in p.diagonal_indices() {
+                    assert!(values[d] >= 3.0);
+                }
+            }
         }
     }
 }
