@@ -123,6 +123,7 @@ fn run_group<G: PoseGroup>(
             "chi2_final": report.chi2_final,
             "sesync_objective": sesync_objective,
             "iterations": report.iterations,
+            "factorizations": report.factorizations,
             "load_seconds": load_seconds,
             "optimize_seconds": optimize_seconds,
             "init_seconds": init_seconds,

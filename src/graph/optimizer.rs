@@ -66,8 +66,13 @@ impl Default for OptimizerConfig {
 /// What an optimisation did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OptimizeReport {
-    /// Linear solves performed (LM counts rejected trials too).
+    /// Gauss-Newton: iterations (linearisations whose step was taken, incl. the final one
+    /// that only confirmed convergence); LM: linear solves (rejected trials too).
     pub iterations: usize,
+    /// Numeric factorisations of the normal equations (GN: one fewer than `iterations`
+    /// when the final convergence check reused the previous factorisation).
+    #[serde(default)]
+    pub factorizations: usize,
     /// g2o χ² before and after.
     pub chi2_initial: f64,
     pub chi2_final: f64,
@@ -333,6 +338,7 @@ pub fn optimize<G: PoseGroup>(
     let n = problem.pattern.dim();
     let mut report = OptimizeReport {
         iterations: 0,
+        factorizations: 0,
         chi2_initial,
         chi2_final: chi2_initial,
         cost_initial: problem.cost_at(graph, &graph.poses),
@@ -390,6 +396,11 @@ impl IterationState<'_> {
     /// δ = −H⁻¹ g with the current values (damped by the caller if needed).
     fn solve(&mut self, values: &[f64]) -> Option<Vec<f64>> {
         self.solver.factor(values).ok()?;
+        self.solve_with_last_factor()
+    }
+
+    /// δ = −H'⁻¹ g with the current gradient and the last factorisation H'.
+    fn solve_with_last_factor(&mut self) -> Option<Vec<f64>> {
         let mut step: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
         self.solver.solve(&mut step);
         step.iter().all(|v| v.is_finite()).then_some(step)
@@ -403,6 +414,38 @@ fn relative_decrease(old: f64, new: f64) -> f64 {
 /// Most step halvings per Gauss-Newton iteration.
 const MAX_HALVINGS: usize = 8;
 
+/// The final-iteration shortcut of [`gauss_newton`] is tried only after a step that lowered
+/// the cost by less than this fraction (the quadratic-convergence regime).
+const REUSE_FACTOR_BELOW: f64 = 0.1;
+
+/// The Gauss-Newton iteration at `poses` decided from the previous factorisation H' of the
+/// normal equations, when it is the final one: the step δ = −H'⁻¹ g (g the current
+/// gradient) is taken and convergence declared if both the model decrease −gᵀδ and the
+/// actual decrease are below `tolerance` (relative). Near the optimum H' differs from the
+/// current H by O(‖last step‖), so this is the test a full iteration would make, without
+/// its factorisation. None: not (verifiably) converged, do a full iteration.
+fn final_step_with_last_factor<G: PoseGroup>(
+    graph: &PoseGraph<G>,
+    state: &mut IterationState,
+    poses: &[G::Pose],
+    cost: f64,
+    tolerance: f64,
+) -> Option<(Vec<G::Pose>, f64)> {
+    let step = state.solve_with_last_factor()?;
+    let predicted: f64 = -step
+        .iter()
+        .zip(&state.gradient)
+        .map(|(d, g)| d * g)
+        .sum::<f64>();
+    if !(predicted >= 0.0 && relative_decrease(cost, cost - predicted) < tolerance) {
+        return None;
+    }
+    let candidate = apply_step::<G>(state.problem, poses, &step);
+    let new_cost = state.problem.cost_at(graph, &candidate);
+    (new_cost <= cost && relative_decrease(cost, new_cost) < tolerance)
+        .then_some((candidate, new_cost))
+}
+
 fn gauss_newton<G: PoseGroup>(
     graph: &PoseGraph<G>,
     config: &OptimizerConfig,
@@ -411,14 +454,27 @@ fn gauss_newton<G: PoseGroup>(
     cost: &mut f64,
     report: &mut OptimizeReport,
 ) -> Result<()> {
+    let mut last_decrease = f64::INFINITY;
     while report.iterations < config.max_iterations {
         state
             .problem
             .build(graph, poses, &mut state.values, &mut state.gradient);
+        if last_decrease < REUSE_FACTOR_BELOW {
+            let last =
+                final_step_with_last_factor(graph, state, poses, *cost, config.relative_tolerance);
+            if let Some((candidate, new_cost)) = last {
+                report.iterations += 1;
+                *poses = candidate;
+                *cost = new_cost;
+                report.converged = true;
+                break;
+            }
+        }
         let values = std::mem::take(&mut state.values);
         let step = state.solve(&values);
         state.values = values;
         report.iterations += 1;
+        report.factorizations += 1;
         let Some(step) = step else {
             return Err(Error::msg(
                 "Gauss-Newton: the normal equations are singular (is every pose connected to \
@@ -454,6 +510,7 @@ fn gauss_newton<G: PoseGroup>(
             report.converged = true;
             break;
         }
+        last_decrease = decrease;
     }
     Ok(())
 }
@@ -483,6 +540,7 @@ fn levenberg_marquardt<G: PoseGroup>(
         }
         let step = state.solve(&damped);
         report.iterations += 1;
+        report.factorizations += 1;
         let accepted = step.and_then(|step| {
             let candidate = apply_step::<G>(state.problem, poses, &step);
             let new_cost = state.problem.cost_at(graph, &candidate);
