@@ -13,21 +13,24 @@ use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use serde::{Deserialize, Serialize};
 
-/// Which sparse solver to use. The default is faer when the `faer` feature is on (it is
-/// faster on every benchmark graph), else qdldl.
+/// Which sparse solver to use. The default is the block supernodal solver when the `faer`
+/// feature is on (it is the fastest on every benchmark graph), else qdldl.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum LinearSolverKind {
     /// clarabel's QDLDL (AMD + LDLᵀ), always available.
     Qdldl,
-    /// faer's sparse Cholesky (needs the `faer` cargo feature).
+    /// faer's sparse supernodal Cholesky (needs the `faer` cargo feature).
     Faer,
+    /// Our block supernodal Cholesky ([`crate::graph::supernodal`]; symbolic analysis on
+    /// the block graph, faer's dense kernels for large products; needs `faer`).
+    Supernodal,
 }
 
 impl Default for LinearSolverKind {
     fn default() -> Self {
         if cfg!(feature = "faer") {
-            LinearSolverKind::Faer
+            LinearSolverKind::Supernodal
         } else {
             LinearSolverKind::Qdldl
         }
@@ -39,6 +42,7 @@ impl LinearSolverKind {
         match self {
             LinearSolverKind::Qdldl => "qdldl",
             LinearSolverKind::Faer => "faer",
+            LinearSolverKind::Supernodal => "supernodal",
         }
     }
 
@@ -46,19 +50,23 @@ impl LinearSolverKind {
     pub fn triangle(self) -> Triangle {
         match self {
             LinearSolverKind::Qdldl => Triangle::Upper,
-            LinearSolverKind::Faer => Triangle::Lower,
+            LinearSolverKind::Faer | LinearSolverKind::Supernodal => Triangle::Lower,
         }
     }
 
     /// A fill-reducing elimination order of the `n_blocks` block variables coupled by
     /// `pairs`: `order[k]` is the block eliminated k-th. Callers number variable
     /// `order[k]` as k. faer: AMD on the block graph (36× fewer entries than the scalar
-    /// pattern in 3D; keeps each block's entries together, which makes good supernodes).
-    /// qdldl orders internally, so its order is the identity.
+    /// pattern in 3D; keeps each block's entries together, which makes good supernodes);
+    /// supernodal: the same, postordered. qdldl orders internally: the identity.
     pub fn block_order(self, n_blocks: usize, pairs: &[(usize, usize)]) -> Result<Vec<usize>> {
         match self {
             #[cfg(feature = "faer")]
-            LinearSolverKind::Faer => faer_solver::block_amd_order(n_blocks, pairs),
+            LinearSolverKind::Faer => block_amd_order(n_blocks, pairs),
+            #[cfg(feature = "faer")]
+            LinearSolverKind::Supernodal => {
+                crate::graph::supernodal::postordered_amd(n_blocks, pairs)
+            }
             _ => Ok((0..n_blocks).collect()),
         }
     }
@@ -69,10 +77,15 @@ impl LinearSolverKind {
             LinearSolverKind::Qdldl => Ok(Box::new(QdldlSolver::default())),
             #[cfg(feature = "faer")]
             LinearSolverKind::Faer => Ok(Box::new(faer_solver::FaerSolver::default())),
-            #[cfg(not(feature = "faer"))]
-            LinearSolverKind::Faer => Err(Error::msg(
-                "linear solver faer is not compiled in: build with --features faer",
+            #[cfg(feature = "faer")]
+            LinearSolverKind::Supernodal => Ok(Box::new(
+                crate::graph::supernodal::BlockSupernodalSolver::default(),
             )),
+            #[cfg(not(feature = "faer"))]
+            LinearSolverKind::Faer | LinearSolverKind::Supernodal => Err(Error::msg(format!(
+                "linear solver {} is not compiled in: build with --features faer",
+                self.name()
+            ))),
         }
     }
 }
@@ -177,6 +190,9 @@ impl SparseSolver for QdldlSolver {
         }
     }
 }
+
+#[cfg(feature = "faer")]
+pub(crate) use faer_solver::block_amd_order;
 
 #[cfg(feature = "faer")]
 mod faer_solver {
@@ -366,5 +382,6 @@ mod tests {
     #[test]
     fn faer_solves_and_rejects_indefinite() {
         check_solver(LinearSolverKind::Faer);
+        check_solver(LinearSolverKind::Supernodal);
     }
 }

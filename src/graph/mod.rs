@@ -17,6 +17,8 @@ pub mod linear;
 pub mod loop_closure;
 pub mod optimizer;
 pub mod sparse;
+#[cfg(feature = "faer")]
+pub mod supernodal;
 
 pub use cli::{PosegraphArgs, run_posegraph};
 pub use group::{Cost, PoseGroup, Se2, Se3};
