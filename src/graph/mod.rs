@@ -192,6 +192,14 @@ impl<G: PoseGroup> PoseGraph<G> {
     /// Checks indices, finiteness and that every information matrix is symmetric positive
     /// definite. The error lists the offending edge ids (index in `edges`, and from→to).
     pub fn validate(&self) -> Result<()> {
+        self.validated_information_sqrt().map(|_| ())
+    }
+
+    /// [`PoseGraph::validate`], returning the upper Cholesky factor of every edge's
+    /// information matrix (see [`PoseGroup::information_sqrt`]) that the check computes.
+    pub(crate) fn validated_information_sqrt(
+        &self,
+    ) -> Result<Vec<[f64; group::MAX_DOF * group::MAX_DOF]>> {
         let n = self.poses.len();
         if let Some(k) = self.poses.iter().position(|p| !G::pose_is_finite(p)) {
             return Err(Error::msg(format!("pose {k} is not finite")));
@@ -203,10 +211,13 @@ impl<G: PoseGroup> PoseGraph<G> {
         }
         let mut bad_index = Vec::new();
         let mut bad_info = Vec::new();
+        let mut sqrt = Vec::with_capacity(self.edges.len());
         for (k, e) in self.edges.iter().enumerate() {
             if e.from >= n || e.to >= n || e.from == e.to || !G::pose_is_finite(&e.measurement) {
                 bad_index.push(format!("{k} ({}->{})", e.from, e.to));
-            } else if G::information_sqrt(&e.information).is_none() {
+            } else if let Some(u) = G::information_sqrt(&e.information) {
+                sqrt.push(u);
+            } else {
                 bad_info.push(format!("{k} ({}->{})", e.from, e.to));
             }
         }
@@ -224,7 +235,7 @@ impl<G: PoseGroup> PoseGraph<G> {
                 list_some(&bad_info)
             )));
         }
-        Ok(())
+        Ok(sqrt)
     }
 
     /// g2o's χ² = Σ eᵀΩe (no kernels, no ½).

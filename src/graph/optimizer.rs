@@ -101,8 +101,9 @@ struct EdgeTerm {
 }
 
 enum Whitening {
-    /// g2o cost: r = U e with Ω = UᵀU (row-major DOF×DOF in a MAX_DOF² array).
-    Sqrt(Box<[f64; MAX_DOF * MAX_DOF]>),
+    /// g2o cost: r = U e with Ω = UᵀU (row-major DOF×DOF in a MAX_DOF² array), the k-th of
+    /// [`Problem::information_sqrt`].
+    Sqrt(usize),
     /// SE-Sync cost: rotation rows × √κ, translation rows × √τ.
     Sesync { sqrt_kappa: f64, sqrt_tau: f64 },
 }
@@ -115,13 +116,17 @@ struct Problem {
     pattern: BlockPattern,
     terms: Vec<EdgeTerm>,
     diagonal: Vec<usize>,
+    /// Upper Cholesky factor of each edge's information matrix (g2o cost).
+    information_sqrt: Vec<[f64; MAX_DOF * MAX_DOF]>,
 }
 
 impl Problem {
+    /// `information_sqrt`: from [`PoseGraph::validated_information_sqrt`].
     fn new<G: PoseGroup>(
         graph: &PoseGraph<G>,
         cost: Cost,
         solver: LinearSolverKind,
+        information_sqrt: Vec<[f64; MAX_DOF * MAX_DOF]>,
     ) -> Result<Self> {
         let anchors = graph.anchors();
         let (var_of_pose, pairs) = number_variables(
@@ -132,19 +137,15 @@ impl Problem {
         )?;
         let n_vars = var_of_pose.iter().flatten().count();
         let pattern = BlockPattern::with_triangle(G::DOF, n_vars, &pairs, solver.triangle());
+        if information_sqrt.len() != graph.edges.len() {
+            return Err(Error::msg("one information square root per edge expected"));
+        }
         let mut terms = Vec::with_capacity(graph.edges.len());
         for (k, e) in graph.edges.iter().enumerate() {
             let var_from = var_of_pose[e.from];
             let var_to = var_of_pose[e.to];
             let whitening = match cost {
-                Cost::G2o => Whitening::Sqrt(Box::new(
-                    G::information_sqrt(&e.information).ok_or_else(|| {
-                        Error::msg(format!(
-                            "edge {k} ({}->{}): information matrix is not positive definite",
-                            e.from, e.to
-                        ))
-                    })?,
-                )),
+                Cost::G2o => Whitening::Sqrt(k),
                 Cost::Sesync => {
                     let (kappa, tau) = G::sesync_weights(&e.information);
                     Whitening::Sesync {
@@ -176,6 +177,7 @@ impl Problem {
             pattern,
             terms,
             diagonal,
+            information_sqrt,
         })
     }
 
@@ -191,7 +193,8 @@ impl Problem {
         let e = &graph.edges[edge];
         let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
         match (&term.whitening, self.cost) {
-            (Whitening::Sqrt(u), _) => {
+            (Whitening::Sqrt(k), _) => {
+                let u = &self.information_sqrt[*k];
                 let raw = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
                 let mut out = raw;
                 let dof = G::DOF;
@@ -330,10 +333,17 @@ pub fn optimize<G: PoseGroup>(
     graph: &mut PoseGraph<G>,
     config: &OptimizerConfig,
 ) -> Result<OptimizeReport> {
-    graph.validate()?;
+    let information_sqrt = graph.validated_information_sqrt()?;
     let start = Instant::now();
-    let chi2_initial = graph.chi2();
-    let problem = Problem::new(graph, config.cost, config.linear_solver)?;
+    let problem = Problem::new(graph, config.cost, config.linear_solver, information_sqrt)?;
+    let cost_initial = problem.cost_at(graph, &graph.poses);
+    // Without kernels the g2o cost is χ² (as ‖U e‖² instead of eᵀΩe).
+    let cost_is_chi2 = config.cost == Cost::G2o && graph.edges.iter().all(|e| e.kernel.is_none());
+    let chi2_initial = if cost_is_chi2 {
+        cost_initial
+    } else {
+        graph.chi2()
+    };
     let mut solver = config.linear_solver.make()?;
     let n = problem.pattern.dim();
     let mut report = OptimizeReport {
@@ -341,7 +351,7 @@ pub fn optimize<G: PoseGroup>(
         factorizations: 0,
         chi2_initial,
         chi2_final: chi2_initial,
-        cost_initial: problem.cost_at(graph, &graph.poses),
+        cost_initial,
         cost_final: 0.0,
         converged: false,
         seconds: 0.0,
@@ -380,7 +390,7 @@ pub fn optimize<G: PoseGroup>(
     }
     graph.poses = poses;
     report.cost_final = cost;
-    report.chi2_final = graph.chi2();
+    report.chi2_final = if cost_is_chi2 { cost } else { graph.chi2() };
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }

@@ -475,52 +475,44 @@ impl BlockSupernodalSolver {
     #[inline(always)]
     fn solve_in_place(&self, rhs: &mut [f64], gathered: &mut [f64]) {
         let b = self.b;
-        // Forward: L y = rhs.
+        // Forward: L y = rhs. `local` = the supernode's entries, then its pattern's.
         for s in 0..self.n_supernodes() {
             let (w, ld) = (self.cols(s), self.rows(s));
-            let h = ld - w;
             let panel = &self.l[self.panel_ptr[s]..self.panel_ptr[s + 1]];
             let x0 = self.first[s] * b;
-            let pat = self.pattern_of(s);
-            let bottom = &mut gathered[..h];
-            bottom.fill(0.0);
+            let local = &mut gathered[..ld];
+            local[..w].copy_from_slice(&rhs[x0..x0 + w]);
+            local[w..].fill(0.0);
             for j in 0..w {
                 let col = &panel[j * ld..(j + 1) * ld];
-                let y = rhs[x0 + j] / col[j];
-                rhs[x0 + j] = y;
-                for i in j + 1..w {
-                    rhs[x0 + i] -= col[i] * y;
-                }
-                for (acc, v) in bottom.iter_mut().zip(&col[w..]) {
-                    *acc += v * y;
+                let y = local[j] / col[j];
+                local[j] = y;
+                for (x, l) in local[j + 1..].iter_mut().zip(&col[j + 1..]) {
+                    *x = (-l).mul_add(y, *x);
                 }
             }
-            for (k, &blk) in pat.iter().enumerate() {
+            rhs[x0..x0 + w].copy_from_slice(&local[..w]);
+            for (k, &blk) in self.pattern_of(s).iter().enumerate() {
                 for rr in 0..b {
-                    rhs[blk * b + rr] -= bottom[k * b + rr];
+                    rhs[blk * b + rr] += local[w + k * b + rr];
                 }
             }
         }
         // Backward: Lᵀ x = y.
         for s in (0..self.n_supernodes()).rev() {
             let (w, ld) = (self.cols(s), self.rows(s));
-            let h = ld - w;
             let panel = &self.l[self.panel_ptr[s]..self.panel_ptr[s + 1]];
             let x0 = self.first[s] * b;
-            let pat = self.pattern_of(s);
-            let bottom = &mut gathered[..h];
-            for (k, &blk) in pat.iter().enumerate() {
-                bottom[k * b..(k + 1) * b].copy_from_slice(&rhs[blk * b..(blk + 1) * b]);
+            let local = &mut gathered[..ld];
+            local[..w].copy_from_slice(&rhs[x0..x0 + w]);
+            for (k, &blk) in self.pattern_of(s).iter().enumerate() {
+                local[w + k * b..w + (k + 1) * b].copy_from_slice(&rhs[blk * b..(blk + 1) * b]);
             }
             for j in (0..w).rev() {
                 let col = &panel[j * ld..(j + 1) * ld];
-                let mut v = rhs[x0 + j];
-                for i in j + 1..w {
-                    v -= col[i] * rhs[x0 + i];
-                }
-                let dot: f64 = bottom.iter().zip(&col[w..]).map(|(x, l)| x * l).sum();
-                rhs[x0 + j] = (v - dot) / col[j];
+                local[j] = (local[j] - dot(&col[j + 1..], &local[j + 1..])) / col[j];
             }
+            rhs[x0..x0 + w].copy_from_slice(&local[..w]);
         }
     }
 
@@ -672,6 +664,25 @@ impl pulp::WithSimd for SolveAll<'_> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         self.solver.solve_in_place(self.rhs, self.gathered);
     }
+}
+
+/// Σ aᵢbᵢ with four interleaved partial sums (vectorisable; a fixed summation order).
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for k in 0..4 {
+            acc[k] = a[4 * c + k].mul_add(b[4 * c + k], acc[k]);
+        }
+    }
+    let mut tail = 0.0;
+    for k in 4 * chunks..n {
+        tail = a[k].mul_add(b[k], tail);
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Cholesky of the panel's top w×w block and L_bot = A_bot L_top⁻ᵀ, in place.
