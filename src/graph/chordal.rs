@@ -14,7 +14,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::Rigid;
-use crate::graph::linear::{LinearSolverKind, SparseSolver, number_variables};
+use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
 use crate::graph::sparse::BlockPattern;
 use crate::graph::{PoseGraph, PoseGroup};
 use crate::matching::kabsch::project_to_rotation;
@@ -27,13 +27,16 @@ pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
     graph.validate()?;
     let anchors = graph.anchors();
     let kind = LinearSolverKind::default();
-    let (var_of_pose, pairs) = number_variables(
+    let VariableNumbering {
+        var_of_pose,
+        pairs,
+        n_vars,
+    } = number_variables(
         kind,
         graph.poses.len(),
         &anchors,
         graph.edges.iter().map(|e| (e.from, e.to)),
     )?;
-    let n_vars = var_of_pose.iter().flatten().count();
     if n_vars == 0 {
         return Ok(());
     }

@@ -90,16 +90,26 @@ impl LinearSolverKind {
     }
 }
 
+/// The block variables of a pose graph (see [`number_variables`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct VariableNumbering {
+    /// Variable of each pose (None for anchors).
+    pub var_of_pose: Vec<Option<usize>>,
+    /// Variable pairs of the edges that join two variables.
+    pub pairs: Vec<(usize, usize)>,
+    /// Number of variables.
+    pub n_vars: usize,
+}
+
 /// The block variables of a pose graph, numbered for `kind`: every pose except the sorted
-/// `anchors` is a variable, numbered in [`LinearSolverKind::block_order`]. Returns the
-/// variable of each pose (None for anchors) and the variable pairs of `edges` (pose index
-/// pairs; edges touching an anchor are left out).
+/// `anchors` is a variable, numbered in [`LinearSolverKind::block_order`]. `edges` are pose
+/// index pairs; edges touching an anchor are left out of the variable pairs.
 pub fn number_variables(
     kind: LinearSolverKind,
     n_poses: usize,
     anchors: &[usize],
     edges: impl Iterator<Item = (usize, usize)> + Clone,
-) -> Result<(Vec<Option<usize>>, Vec<(usize, usize)>)> {
+) -> Result<VariableNumbering> {
     let mut var_of_pose = vec![None; n_poses];
     let mut n_vars = 0;
     for (k, v) in var_of_pose.iter_mut().enumerate() {
@@ -123,7 +133,11 @@ pub fn number_variables(
         *v = renumber[*v];
     }
     let pairs = pairs_of(&var_of_pose);
-    Ok((var_of_pose, pairs))
+    Ok(VariableNumbering {
+        var_of_pose,
+        pairs,
+        n_vars,
+    })
 }
 
 /// A factorisation failed: the matrix is not (numerically) positive definite.

@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
-use crate::graph::linear::{LinearSolverKind, SparseSolver, number_variables};
+use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
 use crate::graph::sparse::{BlockPattern, BlockSlot};
 use crate::graph::{Kernel, PoseGraph};
 use serde::{Deserialize, Serialize};
@@ -129,13 +129,16 @@ impl Problem {
         information_sqrt: Vec<[f64; MAX_DOF * MAX_DOF]>,
     ) -> Result<Self> {
         let anchors = graph.anchors();
-        let (var_of_pose, pairs) = number_variables(
+        let VariableNumbering {
+            var_of_pose,
+            pairs,
+            n_vars,
+        } = number_variables(
             solver,
             graph.poses.len(),
             &anchors,
             graph.edges.iter().map(|e| (e.from, e.to)),
         )?;
-        let n_vars = var_of_pose.iter().flatten().count();
         let pattern = BlockPattern::with_triangle(G::DOF, n_vars, &pairs, solver.triangle());
         if information_sqrt.len() != graph.edges.len() {
             return Err(Error::msg("one information square root per edge expected"));
