@@ -154,6 +154,13 @@ pub trait SparseSolver {
     fn factor(&mut self, values: &[f64]) -> Result<(), NotPositiveDefinite>;
     /// Solves A x = rhs in place with the last factorisation.
     fn solve(&mut self, rhs: &mut [f64]);
+    /// [`SparseSolver::factor`], then [`SparseSolver::solve`] of `rhs` (solvers may fuse
+    /// the two).
+    fn factor_solve(&mut self, values: &[f64], rhs: &mut [f64]) -> Result<(), NotPositiveDefinite> {
+        self.factor(values)?;
+        self.solve(rhs);
+        Ok(())
+    }
 }
 
 /// clarabel's QDLDL.

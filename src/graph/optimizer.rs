@@ -408,8 +408,9 @@ struct IterationState<'a> {
 impl IterationState<'_> {
     /// δ = −H⁻¹ g with the current values (damped by the caller if needed).
     fn solve(&mut self, values: &[f64]) -> Option<Vec<f64>> {
-        self.solver.factor(values).ok()?;
-        self.solve_with_last_factor()
+        let mut step: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
+        self.solver.factor_solve(values, &mut step).ok()?;
+        step.iter().all(|v| v.is_finite()).then_some(step)
     }
 
     /// δ = −H'⁻¹ g with the current gradient and the last factorisation H'.

@@ -432,27 +432,11 @@ impl SparseSolver for BlockSupernodalSolver {
     }
 
     fn factor(&mut self, values: &[f64]) -> Result<(), NotPositiveDefinite> {
-        self.factored = false;
-        if values.len() != self.destination.len() {
-            return Err(NotPositiveDefinite);
-        }
-        let mut l = std::mem::take(&mut self.l);
-        let mut work = std::mem::take(&mut self.work);
-        let mut buffer = self.cholesky_buffer.take();
-        // The loops below are inlined into a function compiled for the best instruction set
-        // the CPU has (AVX2 + FMA where available).
-        let result = pulp::Arch::new().dispatch(FactorAll {
-            solver: self,
-            values,
-            l: &mut l,
-            work: &mut work,
-            buffer: buffer.as_mut(),
-        });
-        self.l = l;
-        self.work = work;
-        self.cholesky_buffer = buffer;
-        self.factored = result.is_ok();
-        result
+        self.factor_impl(values, None)
+    }
+
+    fn factor_solve(&mut self, values: &[f64], rhs: &mut [f64]) -> Result<(), NotPositiveDefinite> {
+        self.factor_impl(values, Some(rhs))
     }
 
     fn solve(&mut self, rhs: &mut [f64]) {
@@ -471,37 +455,79 @@ impl SparseSolver for BlockSupernodalSolver {
 }
 
 impl BlockSupernodalSolver {
+    /// Numeric factorisation, and the solve of `rhs` in place when given.
+    fn factor_impl(
+        &mut self,
+        values: &[f64],
+        rhs: Option<&mut [f64]>,
+    ) -> Result<(), NotPositiveDefinite> {
+        self.factored = false;
+        if values.len() != self.destination.len() {
+            return Err(NotPositiveDefinite);
+        }
+        let mut l = std::mem::take(&mut self.l);
+        let mut work = std::mem::take(&mut self.work);
+        let mut buffer = self.cholesky_buffer.take();
+        // The loops below are inlined into a function compiled for the best instruction set
+        // the CPU has (AVX2 + FMA where available).
+        let result = pulp::Arch::new().dispatch(FactorAll {
+            solver: self,
+            values,
+            l: &mut l,
+            work: &mut work,
+            buffer: buffer.as_mut(),
+            rhs,
+        });
+        self.l = l;
+        self.work = work;
+        self.cholesky_buffer = buffer;
+        self.factored = result.is_ok();
+        result
+    }
+
     /// Forward and backward substitution with the factor (see [`SparseSolver::solve`]).
     #[inline(always)]
     fn solve_in_place(&self, rhs: &mut [f64], gathered: &mut [f64]) {
-        let b = self.b;
-        // Forward: L y = rhs. `local` = the supernode's entries, then its pattern's.
         for s in 0..self.n_supernodes() {
-            let (w, ld) = (self.cols(s), self.rows(s));
             let panel = &self.l[self.panel_ptr[s]..self.panel_ptr[s + 1]];
-            let x0 = self.first[s] * b;
-            let local = &mut gathered[..ld];
-            local[..w].copy_from_slice(&rhs[x0..x0 + w]);
-            local[w..].fill(0.0);
-            for j in 0..w {
-                let col = &panel[j * ld..(j + 1) * ld];
-                let y = local[j] / col[j];
-                local[j] = y;
-                for (x, l) in local[j + 1..].iter_mut().zip(&col[j + 1..]) {
-                    *x = (-l).mul_add(y, *x);
-                }
-            }
-            rhs[x0..x0 + w].copy_from_slice(&local[..w]);
-            for (k, &blk) in self.pattern_of(s).iter().enumerate() {
-                for rr in 0..b {
-                    rhs[blk * b + rr] += local[w + k * b + rr];
-                }
+            self.forward_supernode(s, panel, rhs, gathered);
+        }
+        self.backward(&self.l, rhs, gathered);
+    }
+
+    /// Supernode s's part of the forward substitution L y = rhs (in order of s).
+    #[inline(always)]
+    fn forward_supernode(&self, s: usize, panel: &[f64], rhs: &mut [f64], gathered: &mut [f64]) {
+        let b = self.b;
+        let (w, ld) = (self.cols(s), self.rows(s));
+        let x0 = self.first[s] * b;
+        // The supernode's entries, then (accumulated) its pattern's.
+        let local = &mut gathered[..ld];
+        local[..w].copy_from_slice(&rhs[x0..x0 + w]);
+        local[w..].fill(0.0);
+        for j in 0..w {
+            let col = &panel[j * ld..(j + 1) * ld];
+            let y = local[j] / col[j];
+            local[j] = y;
+            for (x, l) in local[j + 1..].iter_mut().zip(&col[j + 1..]) {
+                *x = (-l).mul_add(y, *x);
             }
         }
-        // Backward: Lᵀ x = y.
+        rhs[x0..x0 + w].copy_from_slice(&local[..w]);
+        for (k, &blk) in self.pattern_of(s).iter().enumerate() {
+            for rr in 0..b {
+                rhs[blk * b + rr] += local[w + k * b + rr];
+            }
+        }
+    }
+
+    /// The backward substitution Lᵀ x = y with the factor `l`.
+    #[inline(always)]
+    fn backward(&self, l: &[f64], rhs: &mut [f64], gathered: &mut [f64]) {
+        let b = self.b;
         for s in (0..self.n_supernodes()).rev() {
             let (w, ld) = (self.cols(s), self.rows(s));
-            let panel = &self.l[self.panel_ptr[s]..self.panel_ptr[s + 1]];
+            let panel = &l[self.panel_ptr[s]..self.panel_ptr[s + 1]];
             let x0 = self.first[s] * b;
             let local = &mut gathered[..ld];
             local[..w].copy_from_slice(&rhs[x0..x0 + w]);
@@ -629,6 +655,9 @@ struct FactorAll<'a> {
     l: &'a mut [f64],
     work: &'a mut [f64],
     buffer: Option<&'a mut MemBuffer>,
+    /// When given, the forward substitution runs along, each panel right after it is
+    /// factored (while it is in cache).
+    rhs: Option<&'a mut [f64]>,
 }
 
 impl pulp::WithSimd for FactorAll<'_> {
@@ -636,15 +665,17 @@ impl pulp::WithSimd for FactorAll<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
-        let mut buffer = self.buffer;
-        for s in 0..self.solver.n_supernodes() {
-            self.solver.factor_supernode(
-                s,
-                self.values,
-                self.l,
-                self.work,
-                buffer.as_deref_mut(),
-            )?;
+        let (mut buffer, mut rhs) = (self.buffer, self.rhs);
+        let solver = self.solver;
+        for s in 0..solver.n_supernodes() {
+            solver.factor_supernode(s, self.values, self.l, self.work, buffer.as_deref_mut())?;
+            if let Some(rhs) = rhs.as_deref_mut() {
+                let panel = &self.l[solver.panel_ptr[s]..solver.panel_ptr[s + 1]];
+                solver.forward_supernode(s, panel, rhs, self.work);
+            }
+        }
+        if let Some(rhs) = rhs {
+            solver.backward(self.l, rhs, self.work);
         }
         Ok(())
     }
@@ -798,6 +829,7 @@ mod tests {
         }
         let x_true: Vec<f64> = (0..p.dim()).map(|k| (k as f64 * 0.37).sin()).collect();
         let mut rhs = p.multiply(&values, &x_true);
+        let mut fused = rhs.clone();
         let mut solver = BlockSupernodalSolver::default();
         solver.analyse(&p).unwrap();
         solver.factor(&values).unwrap();
@@ -805,6 +837,13 @@ mod tests {
         for (a, t) in rhs.iter().zip(&x_true) {
             assert!((a - t).abs() < 1e-9, "{a} vs {t}");
         }
+        // The fused forward substitution does the same operations in the same order.
+        solver.factor_solve(&values, &mut fused).unwrap();
+        assert!(
+            rhs.iter()
+                .zip(&fused)
+                .all(|(a, f)| a.to_bits() == f.to_bits())
+        );
         let negative: Vec<f64> = values.iter().map(|v| -v).collect();
         assert_eq!(solver.factor(&negative), Err(NotPositiveDefinite));
     }
