@@ -34,9 +34,13 @@ pub struct PosegraphArgs {
     /// Most linear solves.
     #[arg(long, default_value_t = 100)]
     pub max_iterations: usize,
-    /// Converged when a step lowers the objective by less than this fraction.
+    /// Converged when a step lowers the objective by less than this fraction...
     #[arg(long, default_value_t = OptimizerConfig::default().relative_tolerance)]
     pub tolerance: f64,
+    /// ... or by less than this (absolute; gtsam's absoluteErrorTol × 2, as the objective
+    /// here has no ½).
+    #[arg(long, default_value_t = OptimizerConfig::default().absolute_tolerance)]
+    pub absolute_tolerance: f64,
     /// Objective: g2o's χ² with the full information matrices, or SE-Sync's F (whose global
     /// optimum is the published f*).
     #[arg(long, value_enum, default_value_t = Cost::G2o)]
@@ -94,6 +98,7 @@ fn run_group<G: PoseGroup>(
         cost: args.cost,
         max_iterations: args.max_iterations,
         relative_tolerance: args.tolerance,
+        absolute_tolerance: args.absolute_tolerance,
         linear_solver: args.solver,
         ..OptimizerConfig::default()
     };

@@ -141,15 +141,6 @@ fn generator<const D: usize>(k: usize) -> SMatrix<f64, D, D> {
     g
 }
 
-/// Rotation coordinates of a skew matrix (inverse of Σ φₖ Gₖ).
-fn vee<const D: usize>(m: &SMatrix<f64, D, D>) -> [f64; 3] {
-    if D == 2 {
-        [m[(1, 0)], 0.0, 0.0]
-    } else {
-        [m[(2, 1)], m[(0, 2)], m[(1, 0)]]
-    }
-}
-
 /// The SE-Sync residual and Jacobians, generic over D (see the module doc).
 fn sesync_linearize_generic<const D: usize>(
     z: &Rigid<D>,
@@ -238,30 +229,48 @@ fn g2o_linearize_generic<const D: usize>(
     for (row, d_row) in out.jac_to.iter_mut().zip(d_error.iter()).take(dof) {
         row[..dof].copy_from_slice(&d_row[..dof]);
     }
-    // Perturbing x_from by δ perturbs E on the right by −Ad(xⱼ⁻¹ xᵢ) δ.
+    // Perturbing x_from by δ perturbs E on the right by −Ad(T) δ, T = xⱼ⁻¹ xᵢ, with the
+    // adjoint Ad(T) = [[R, A], [0, B]]: per rotation coordinate k, column k of A is
+    // −(R Gₖ Rᵀ) t and column k of B holds the rotation coordinates of R Gₖ Rᵀ. In 3D R Gₖ Rᵀ = [R eₖ]×, so
+    // A = [t]× R and B = R; in 2D R G Rᵀ = G, so A = (t_y, −t_x)ᵀ and B = 1.
     let t_to_from = x_to.between(x_from);
-    let mut adjoint = [[0.0; MAX_DOF]; MAX_DOF];
-    for a in 0..D {
-        for b in 0..D {
-            adjoint[a][b] = t_to_from.rotation[(a, b)];
+    let (r, t) = (&t_to_from.rotation, &t_to_from.translation);
+    let mut a = [[0.0; 3]; 3];
+    let mut b = [[0.0; 3]; 3];
+    if D == 3 {
+        for k in 0..3 {
+            let c = [r[(0, k)], r[(1, k)], r[(2, k)]];
+            a[0][k] = t[1] * c[2] - t[2] * c[1];
+            a[1][k] = t[2] * c[0] - t[0] * c[2];
+            a[2][k] = t[0] * c[1] - t[1] * c[0];
+            for m in 0..3 {
+                b[m][k] = c[m];
+            }
+        }
+    } else {
+        a[0][0] = t[1];
+        a[1][0] = -t[0];
+        b[0][0] = 1.0;
+    }
+    // jac_from = −blockdiag(R_E, d_rot) Ad(T).
+    for row in 0..D {
+        for c in 0..D {
+            let s: f64 = (0..D)
+                .map(|m| error_pose.rotation[(row, m)] * r[(m, c)])
+                .sum();
+            out.jac_from[row][c] = -s;
+        }
+        for k in 0..nrot {
+            let s: f64 = (0..D)
+                .map(|m| error_pose.rotation[(row, m)] * a[m][k])
+                .sum();
+            out.jac_from[row][D + k] = -s;
         }
     }
-    for k in 0..nrot {
-        let g = generator::<D>(k);
-        let conj = t_to_from.rotation * g * t_to_from.rotation.transpose();
-        let d_t = -(conj * t_to_from.translation);
-        for a in 0..D {
-            adjoint[a][D + k] = d_t[a];
-        }
-        let v = vee(&conj);
-        for a in 0..nrot {
-            adjoint[D + a][D + k] = v[a];
-        }
-    }
-    for r in 0..dof {
-        for c in 0..dof {
-            let s: f64 = (0..dof).map(|m| d_error[r][m] * adjoint[m][c]).sum();
-            out.jac_from[r][c] = -s;
+    for row in 0..nrot {
+        for k in 0..nrot {
+            let s: f64 = (0..nrot).map(|m| d_rot[row][m] * b[m][k]).sum();
+            out.jac_from[D + row][D + k] = -s;
         }
     }
     out

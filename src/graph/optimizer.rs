@@ -11,7 +11,7 @@
 use crate::error::{Error, Result};
 use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
 use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
-use crate::graph::sparse::{BlockPattern, BlockSlot};
+use crate::graph::sparse::{BlockPattern, BlockSlot, Triangle};
 use crate::graph::{Kernel, PoseGraph};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -41,8 +41,11 @@ pub struct OptimizerConfig {
     pub cost: Cost,
     /// Most linear solves.
     pub max_iterations: usize,
-    /// Converged when an accepted step lowers the cost by less than this fraction.
+    /// Converged when an accepted step lowers the cost by less than this fraction...
     pub relative_tolerance: f64,
+    /// ... or by less than this (absolute, in the cost's units: Σ of squared whitened
+    /// residuals). The default, 2e-5, is gtsam's absoluteErrorTol 1e-5 on its cost ½ Σ‖r‖².
+    pub absolute_tolerance: f64,
     /// Sparse solver for the normal equations.
     pub linear_solver: LinearSolverKind,
     /// Levenberg-Marquardt: initial damping λ (relative to the diagonal of H).
@@ -57,6 +60,7 @@ impl Default for OptimizerConfig {
             max_iterations: 100,
             // gtsam's default relativeErrorTol, so that both stop after the same work.
             relative_tolerance: 1e-5,
+            absolute_tolerance: 2e-5,
             linear_solver: LinearSolverKind::default(),
             lm_initial_lambda: 1e-5,
         }
@@ -198,18 +202,18 @@ impl Problem {
         match (&term.whitening, self.cost) {
             (Whitening::Sqrt(k), _) => {
                 let u = &self.information_sqrt[*k];
-                let raw = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
-                let mut out = raw;
+                let mut out = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
                 let dof = G::DOF;
+                // In place: U is upper triangular, so row r of U·x reads rows ≥ r of x only,
+                // which are still unchanged when rows are done in ascending order.
                 for r in 0..dof {
                     let row = &u[r * MAX_DOF..r * MAX_DOF + dof];
-                    // U is upper triangular: only columns ≥ r contribute.
-                    out.residual[r] = (r..dof).map(|m| row[m] * raw.residual[m]).sum();
+                    out.residual[r] = (r..dof).map(|m| row[m] * out.residual[m]).sum();
                     if jacobians {
                         for c in 0..dof {
                             out.jac_from[r][c] =
-                                (r..dof).map(|m| row[m] * raw.jac_from[m][c]).sum();
-                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * raw.jac_to[m][c]).sum();
+                                (r..dof).map(|m| row[m] * out.jac_from[m][c]).sum();
+                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * out.jac_to[m][c]).sum();
                         }
                     }
                 }
@@ -280,7 +284,8 @@ impl Problem {
                 let (Some(var), Some(slot)) = (var, slot) else {
                     continue;
                 };
-                jtj(jac, jac, rows, dof, w, &mut block);
+                // Only the stored triangle of a diagonal block is read.
+                jtj_triangle(jac, rows, dof, w, self.pattern.triangle, &mut block);
                 self.pattern.add_block(values, slot, &block, MAX_DOF);
                 for c in 0..dof {
                     let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
@@ -311,6 +316,32 @@ fn jtj(
             let mut s = 0.0;
             for r in 0..rows {
                 s += a[r][i] * b[r][j];
+            }
+            out[i * MAX_DOF + j] = w * s;
+        }
+    }
+}
+
+/// The `triangle` (incl. the diagonal) of out = w Aᵀ A (rows × dof), row-major with stride
+/// MAX_DOF; the other entries are left as they are.
+#[inline]
+fn jtj_triangle(
+    a: &[[f64; MAX_DOF]],
+    rows: usize,
+    dof: usize,
+    w: f64,
+    triangle: Triangle,
+    out: &mut [f64; MAX_DOF * MAX_DOF],
+) {
+    for i in 0..dof {
+        let (lo, hi) = match triangle {
+            Triangle::Upper => (i, dof),
+            Triangle::Lower => (0, i + 1),
+        };
+        for j in lo..hi {
+            let mut s = 0.0;
+            for r in 0..rows {
+                s += a[r][i] * a[r][j];
             }
             out[i * MAX_DOF + j] = w * s;
         }
@@ -425,6 +456,15 @@ fn relative_decrease(old: f64, new: f64) -> f64 {
     (old - new) / old.abs().max(f64::MIN_POSITIVE)
 }
 
+impl OptimizerConfig {
+    /// Whether going from cost `old` to `new` changes the cost by less than the tolerances
+    /// (a decrease below either, or a rise: at noise level).
+    fn negligible_change(&self, old: f64, new: f64) -> bool {
+        relative_decrease(old, new).abs() < self.relative_tolerance
+            || (old - new).abs() < self.absolute_tolerance
+    }
+}
+
 /// Most step halvings per Gauss-Newton iteration.
 const MAX_HALVINGS: usize = 8;
 
@@ -435,15 +475,15 @@ const REUSE_FACTOR_BELOW: f64 = 0.1;
 /// The Gauss-Newton iteration at `poses` decided from the previous factorisation H' of the
 /// normal equations, when it is the final one: the step δ = −H'⁻¹ g (g the current
 /// gradient) is taken and convergence declared if both the model decrease −gᵀδ and the
-/// actual decrease are below `tolerance` (relative). Near the optimum H' differs from the
-/// current H by O(‖last step‖), so this is the test a full iteration would make, without
-/// its factorisation. None: not (verifiably) converged, do a full iteration.
+/// actual decrease are below the tolerances. Near the optimum H' differs from the current
+/// H by O(‖last step‖), so this is the test a full iteration would make, without its
+/// factorisation. None: not (verifiably) converged, do a full iteration.
 fn final_step_with_last_factor<G: PoseGroup>(
     graph: &PoseGraph<G>,
+    config: &OptimizerConfig,
     state: &mut IterationState,
     poses: &[G::Pose],
     cost: f64,
-    tolerance: f64,
 ) -> Option<(Vec<G::Pose>, f64)> {
     let step = state.solve_with_last_factor()?;
     let predicted: f64 = -step
@@ -451,13 +491,12 @@ fn final_step_with_last_factor<G: PoseGroup>(
         .zip(&state.gradient)
         .map(|(d, g)| d * g)
         .sum::<f64>();
-    if !(predicted >= 0.0 && relative_decrease(cost, cost - predicted) < tolerance) {
+    if !(predicted >= 0.0 && config.negligible_change(cost, cost - predicted)) {
         return None;
     }
     let candidate = apply_step::<G>(state.problem, poses, &step);
     let new_cost = state.problem.cost_at(graph, &candidate);
-    (new_cost <= cost && relative_decrease(cost, new_cost) < tolerance)
-        .then_some((candidate, new_cost))
+    (new_cost <= cost && config.negligible_change(cost, new_cost)).then_some((candidate, new_cost))
 }
 
 fn gauss_newton<G: PoseGroup>(
@@ -474,8 +513,7 @@ fn gauss_newton<G: PoseGroup>(
             .problem
             .build(graph, poses, &mut state.values, &mut state.gradient);
         if last_decrease < REUSE_FACTOR_BELOW {
-            let last =
-                final_step_with_last_factor(graph, state, poses, *cost, config.relative_tolerance);
+            let last = final_step_with_last_factor(graph, config, state, poses, *cost);
             if let Some((candidate, new_cost)) = last {
                 report.iterations += 1;
                 *poses = candidate;
@@ -514,13 +552,14 @@ fn gauss_newton<G: PoseGroup>(
         let Some((candidate, new_cost)) = best else {
             // No descent along the GN direction: at a minimum if the rise is at noise level,
             // else stalled (reported as not converged).
-            report.converged = relative_decrease(*cost, lowest_tried) > -config.relative_tolerance;
+            report.converged = config.negligible_change(*cost, lowest_tried);
             break;
         };
         let decrease = relative_decrease(*cost, new_cost);
+        let negligible = config.negligible_change(*cost, new_cost);
         *poses = candidate;
         *cost = new_cost;
-        if decrease < config.relative_tolerance {
+        if negligible {
             report.converged = true;
             break;
         }
@@ -562,12 +601,12 @@ fn levenberg_marquardt<G: PoseGroup>(
         });
         match accepted {
             Some((candidate, new_cost)) => {
-                let decrease = relative_decrease(*cost, new_cost);
+                let negligible = config.negligible_change(*cost, new_cost);
                 *poses = candidate;
                 *cost = new_cost;
                 lambda = (lambda / 10.0).max(1e-12);
                 rebuild = true;
-                if decrease < config.relative_tolerance {
+                if negligible {
                     report.converged = true;
                     break;
                 }
