@@ -2,15 +2,23 @@
 """Side-by-side timing: `gridslam posegraph --json` (release binary) vs gtsam's Gauss-Newton.
 
 Benchmark, not a test. For each g2o file, runs both REPEAT times alternately on the same
-machine and prints the median optimisation wall time of each and the ratio ours / gtsam.
+machine and prints the min and median optimisation wall time of each and their ratios
+ours / gtsam.
 
 gtsam side (as in shared/datasets/posegraph/README.md): gtsam.readG2o(file, is3D), a prior on
 pose 0 at its initial value (2D sigmas 1e-2, 1e-2, 1e-3; 3D 1e-3 rot, 1e-2 trans) fixes the
-gauge, GaussNewtonOptimizer with default parameters; time = optimize() only (file reading
-excluded). Our side: `optimize_seconds` from --json (also excludes file reading).
+gauge, GaussNewtonOptimizer with default parameters (relative and absolute error decrease
+tolerances 1e-5, COLAMD, multifrontal Cholesky); time = optimize() only (file reading
+excluded). Our side: `optimize_seconds` from --json (also excludes file reading; includes
+validation, the symbolic analysis and, with --init chordal, the initialisation).
+
+Both start from the same guess: with `-- --init chordal` gtsam starts from its own chordal
+initialisation too (3D: InitializePose3.initialize; 2D: lago.initialize, gtsam's nearest
+equivalent) and its time includes that initialisation, as ours does (--gtsam-init overrides).
 
 Usage: scripts/bench_posegraph_gtsam.py [--binary target/release/gridslam] [--repeat 3]
-       [--data DIR] [FILES relative to DIR ...] [-- extra gridslam flags]
+       [--gtsam-init auto|file|chordal] [--data DIR] [FILES relative to DIR ...]
+       [-- extra gridslam flags]
 Skips gtsam with a message when it is not installed.
 """
 
@@ -34,7 +42,7 @@ def run_ours(binary, path, extra):
     return json.loads(out.stdout)
 
 
-def run_gtsam(gtsam, path):
+def run_gtsam(gtsam, path, init="file"):
     is3d = "SE3" in open(path).read(4096)
     graph, initial = gtsam.readG2o(path, is3d)
     if is3d:
@@ -43,13 +51,22 @@ def run_gtsam(gtsam, path):
     else:
         noise = gtsam.noiseModel.Diagonal.Sigmas([1e-2, 1e-2, 1e-3])
         graph.add(gtsam.PriorFactorPose2(0, initial.atPose2(0), noise))
+    init_seconds = 0.0
+    if init == "chordal":
+        start = time.perf_counter()
+        if is3d:
+            initial = gtsam.InitializePose3.initialize(graph)
+        else:
+            initial = gtsam.lago.initialize(graph)
+        init_seconds = time.perf_counter() - start
     params = gtsam.GaussNewtonParams()
     optimizer = gtsam.GaussNewtonOptimizer(graph, initial, params)
     start = time.perf_counter()
     result = optimizer.optimize()
-    seconds = time.perf_counter() - start
+    seconds = time.perf_counter() - start + init_seconds
     return {
         "seconds": seconds,
+        "init_seconds": init_seconds,
         "iterations": optimizer.iterations(),
         "error": graph.error(result),
     }
@@ -61,6 +78,7 @@ def main():
     crate = os.path.dirname(here)
     parser.add_argument("--binary", default=os.path.join(crate, "target/release/gridslam"))
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--gtsam-init", choices=["auto", "file", "chordal"], default="auto")
     parser.add_argument(
         "--data",
         default=os.path.join(
@@ -75,6 +93,13 @@ def main():
         cut = argv.index("--")
         argv, extra = argv[:cut], argv[cut + 1 :]
     args = parser.parse_args(argv)
+    gtsam_init = args.gtsam_init
+    if gtsam_init == "auto":
+        ours_chordal = any(
+            a == "--init=chordal" or (a == "--init" and extra[k + 1 : k + 2] == ["chordal"])
+            for k, a in enumerate(extra)
+        )
+        gtsam_init = "chordal" if ours_chordal else "file"
 
     try:
         import gtsam  # noqa: F401
@@ -82,8 +107,9 @@ def main():
         gtsam = None
         print("gtsam is not installed (pip install gtsam): timing gridslam only")
 
-    print(f"{'file':24} {'ours s':>8} {'it':>3} {'gtsam GN s':>10} {'it':>3} {'ratio':>6}"
-          f"  ours chi2 / F")
+    print(f"gtsam init: {gtsam_init}; times in s, min / median over {args.repeat} runs")
+    print(f"{'file':22} {'ours min/med':>13} {'it':>2} {'fac':>3} {'gtsam min/med':>13} {'it':>2}"
+          f" {'ratio min/med':>13}  ours chi2 / F")
     for rel in args.files:
         path = os.path.join(args.data, rel)
         ours, theirs, last, last_g = [], [], None, None
@@ -91,18 +117,20 @@ def main():
             last = run_ours(args.binary, path, extra)
             ours.append(last["optimize_seconds"])
             if gtsam is not None:
-                last_g = run_gtsam(gtsam, path)
+                last_g = run_gtsam(gtsam, path, gtsam_init)
                 theirs.append(last_g["seconds"])
-        ours_med = statistics.median(ours)
-        line = f"{rel:24} {ours_med:8.3f} {last['iterations']:3d}"
+        o_min, o_med = min(ours), statistics.median(ours)
+        line = (f"{rel:22} {o_min:6.3f}/{o_med:6.3f} {last['iterations']:2d}"
+                f" {last.get('factorizations', last['iterations']):3d}")
         if theirs:
-            g_med = statistics.median(theirs)
-            line += f" {g_med:10.3f} {last_g['iterations']:3d} {ours_med / g_med:6.2f}"
+            g_min, g_med = min(theirs), statistics.median(theirs)
+            line += (f" {g_min:6.3f}/{g_med:6.3f} {last_g['iterations']:2d}"
+                     f" {o_min / g_min:6.2f}/{o_med / g_med:6.2f}")
         else:
-            line += f" {'-':>10} {'-':>3} {'-':>6}"
+            line += f" {'-':>13} {'-':>2} {'-':>13}"
         line += f"  {last['chi2_final']:.6g} / {last['sesync_objective']:.6g}"
         print(line, flush=True)
-        print(f"{'':24} runs ours {['%.3f' % s for s in ours]}"
+        print(f"{'':22} runs ours {['%.3f' % s for s in ours]}"
               + (f" gtsam {['%.3f' % s for s in theirs]}" if theirs else ""), flush=True)
 
 
