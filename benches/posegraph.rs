@@ -10,6 +10,7 @@ fn bench_graph<G: PoseGroup>(c: &mut Criterion, name: &str, graph: &gridslam::gr
     let mut solvers = vec![LinearSolverKind::Qdldl];
     if cfg!(feature = "faer") {
         solvers.push(LinearSolverKind::Faer);
+        solvers.push(LinearSolverKind::Supernodal);
     }
     for solver in solvers {
         let config = OptimizerConfig {
