@@ -10,8 +10,8 @@
 
 use crate::error::{Error, Result};
 use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
-use crate::graph::linear::{LinearSolverKind, SparseSolver};
-use crate::graph::sparse::{BlockPattern, BlockSlot};
+use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
+use crate::graph::sparse::{BlockPattern, BlockSlot, Triangle};
 use crate::graph::{Kernel, PoseGraph};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -41,8 +41,11 @@ pub struct OptimizerConfig {
     pub cost: Cost,
     /// Most linear solves.
     pub max_iterations: usize,
-    /// Converged when an accepted step lowers the cost by less than this fraction.
+    /// Converged when an accepted step lowers the cost by less than this fraction...
     pub relative_tolerance: f64,
+    /// ... or by less than this (absolute, in the cost's units: Σ of squared whitened
+    /// residuals). The default, 2e-5, is gtsam's absoluteErrorTol 1e-5 on its cost ½ Σ‖r‖².
+    pub absolute_tolerance: f64,
     /// Sparse solver for the normal equations.
     pub linear_solver: LinearSolverKind,
     /// Levenberg-Marquardt: initial damping λ (relative to the diagonal of H).
@@ -57,6 +60,7 @@ impl Default for OptimizerConfig {
             max_iterations: 100,
             // gtsam's default relativeErrorTol, so that both stop after the same work.
             relative_tolerance: 1e-5,
+            absolute_tolerance: 2e-5,
             linear_solver: LinearSolverKind::default(),
             lm_initial_lambda: 1e-5,
         }
@@ -66,8 +70,13 @@ impl Default for OptimizerConfig {
 /// What an optimisation did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OptimizeReport {
-    /// Linear solves performed (LM counts rejected trials too).
+    /// Gauss-Newton: iterations (linearisations whose step was taken, incl. the final one
+    /// that only confirmed convergence); LM: linear solves (rejected trials too).
     pub iterations: usize,
+    /// Numeric factorisations of the normal equations (GN: one fewer than `iterations`
+    /// when the final convergence check reused the previous factorisation).
+    #[serde(default)]
+    pub factorizations: usize,
     /// g2o χ² before and after.
     pub chi2_initial: f64,
     pub chi2_final: f64,
@@ -96,8 +105,9 @@ struct EdgeTerm {
 }
 
 enum Whitening {
-    /// g2o cost: r = U e with Ω = UᵀU (row-major DOF×DOF in a MAX_DOF² array).
-    Sqrt(Box<[f64; MAX_DOF * MAX_DOF]>),
+    /// g2o cost: r = U e with Ω = UᵀU (row-major DOF×DOF in a MAX_DOF² array), the k-th of
+    /// [`Problem::information_sqrt`].
+    Sqrt(usize),
     /// SE-Sync cost: rotation rows × √κ, translation rows × √τ.
     Sesync { sqrt_kappa: f64, sqrt_tau: f64 },
 }
@@ -110,38 +120,39 @@ struct Problem {
     pattern: BlockPattern,
     terms: Vec<EdgeTerm>,
     diagonal: Vec<usize>,
+    /// Upper Cholesky factor of each edge's information matrix (g2o cost).
+    information_sqrt: Vec<[f64; MAX_DOF * MAX_DOF]>,
 }
 
 impl Problem {
-    fn new<G: PoseGroup>(graph: &PoseGraph<G>, cost: Cost) -> Result<Self> {
+    /// `information_sqrt`: from [`PoseGraph::validated_information_sqrt`].
+    fn new<G: PoseGroup>(
+        graph: &PoseGraph<G>,
+        cost: Cost,
+        solver: LinearSolverKind,
+        information_sqrt: Vec<[f64; MAX_DOF * MAX_DOF]>,
+    ) -> Result<Self> {
         let anchors = graph.anchors();
-        let mut var_of_pose = vec![None; graph.poses.len()];
-        let mut n_vars = 0;
-        for (k, v) in var_of_pose.iter_mut().enumerate() {
-            if anchors.binary_search(&k).is_err() {
-                *v = Some(n_vars);
-                n_vars += 1;
-            }
+        let VariableNumbering {
+            var_of_pose,
+            pairs,
+            n_vars,
+        } = number_variables(
+            solver,
+            graph.poses.len(),
+            &anchors,
+            graph.edges.iter().map(|e| (e.from, e.to)),
+        )?;
+        let pattern = BlockPattern::with_triangle(G::DOF, n_vars, &pairs, solver.triangle());
+        if information_sqrt.len() != graph.edges.len() {
+            return Err(Error::msg("one information square root per edge expected"));
         }
-        let pairs: Vec<(usize, usize)> = graph
-            .edges
-            .iter()
-            .filter_map(|e| Some((var_of_pose[e.from]?, var_of_pose[e.to]?)))
-            .collect();
-        let pattern = BlockPattern::new(G::DOF, n_vars, &pairs);
         let mut terms = Vec::with_capacity(graph.edges.len());
         for (k, e) in graph.edges.iter().enumerate() {
             let var_from = var_of_pose[e.from];
             let var_to = var_of_pose[e.to];
             let whitening = match cost {
-                Cost::G2o => Whitening::Sqrt(Box::new(
-                    G::information_sqrt(&e.information).ok_or_else(|| {
-                        Error::msg(format!(
-                            "edge {k} ({}->{}): information matrix is not positive definite",
-                            e.from, e.to
-                        ))
-                    })?,
-                )),
+                Cost::G2o => Whitening::Sqrt(k),
                 Cost::Sesync => {
                     let (kappa, tau) = G::sesync_weights(&e.information);
                     Whitening::Sesync {
@@ -157,6 +168,7 @@ impl Problem {
                 var_to,
                 slot_from: var_from.and_then(|v| pattern.slot(v, v)),
                 slot_to: var_to.and_then(|v| pattern.slot(v, v)),
+                // H[from, to] = J_fromᵀ J_to.
                 slot_between: match (var_from, var_to) {
                     (Some(a), Some(b)) => pattern.slot(a, b),
                     _ => None,
@@ -172,6 +184,7 @@ impl Problem {
             pattern,
             terms,
             diagonal,
+            information_sqrt,
         })
     }
 
@@ -187,19 +200,20 @@ impl Problem {
         let e = &graph.edges[edge];
         let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
         match (&term.whitening, self.cost) {
-            (Whitening::Sqrt(u), _) => {
-                let raw = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
-                let mut out = raw;
+            (Whitening::Sqrt(k), _) => {
+                let u = &self.information_sqrt[*k];
+                let mut out = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
                 let dof = G::DOF;
+                // In place: U is upper triangular, so row r of U·x reads rows ≥ r of x only,
+                // which are still unchanged when rows are done in ascending order.
                 for r in 0..dof {
                     let row = &u[r * MAX_DOF..r * MAX_DOF + dof];
-                    // U is upper triangular: only columns ≥ r contribute.
-                    out.residual[r] = (r..dof).map(|m| row[m] * raw.residual[m]).sum();
+                    out.residual[r] = (r..dof).map(|m| row[m] * out.residual[m]).sum();
                     if jacobians {
                         for c in 0..dof {
                             out.jac_from[r][c] =
-                                (r..dof).map(|m| row[m] * raw.jac_from[m][c]).sum();
-                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * raw.jac_to[m][c]).sum();
+                                (r..dof).map(|m| row[m] * out.jac_from[m][c]).sum();
+                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * out.jac_to[m][c]).sum();
                         }
                     }
                 }
@@ -270,18 +284,18 @@ impl Problem {
                 let (Some(var), Some(slot)) = (var, slot) else {
                     continue;
                 };
-                jtj(jac, jac, rows, dof, w, &mut block);
-                self.pattern.add_block(values, slot, &block, MAX_DOF, false);
+                // Only the stored triangle of a diagonal block is read.
+                jtj_triangle(jac, rows, dof, w, self.pattern.triangle, &mut block);
+                self.pattern.add_block(values, slot, &block, MAX_DOF);
                 for c in 0..dof {
                     let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
                     gradient[var * dof + c] += w * g;
                 }
             }
-            if let (Some(slot), Some(vf), Some(vt)) = (t.slot_between, t.var_from, t.var_to) {
-                // H[from, to] = w J_fromᵀ J_to; the slot's row block is the smaller variable.
+            if let Some(slot) = t.slot_between {
+                // H[from, to] = w J_fromᵀ J_to.
                 jtj(&lin.jac_from, &lin.jac_to, rows, dof, w, &mut block);
-                self.pattern
-                    .add_block(values, slot, &block, MAX_DOF, vf > vt);
+                self.pattern.add_block(values, slot, &block, MAX_DOF);
             }
         }
     }
@@ -308,6 +322,32 @@ fn jtj(
     }
 }
 
+/// The `triangle` (incl. the diagonal) of out = w Aᵀ A (rows × dof), row-major with stride
+/// MAX_DOF; the other entries are left as they are.
+#[inline]
+fn jtj_triangle(
+    a: &[[f64; MAX_DOF]],
+    rows: usize,
+    dof: usize,
+    w: f64,
+    triangle: Triangle,
+    out: &mut [f64; MAX_DOF * MAX_DOF],
+) {
+    for i in 0..dof {
+        let (lo, hi) = match triangle {
+            Triangle::Upper => (i, dof),
+            Triangle::Lower => (0, i + 1),
+        };
+        for j in lo..hi {
+            let mut s = 0.0;
+            for r in 0..rows {
+                s += a[r][i] * a[r][j];
+            }
+            out[i * MAX_DOF + j] = w * s;
+        }
+    }
+}
+
 /// Poses after the step δ (variables only).
 fn apply_step<G: PoseGroup>(problem: &Problem, poses: &[G::Pose], step: &[f64]) -> Vec<G::Pose> {
     let dof = G::DOF;
@@ -327,17 +367,25 @@ pub fn optimize<G: PoseGroup>(
     graph: &mut PoseGraph<G>,
     config: &OptimizerConfig,
 ) -> Result<OptimizeReport> {
-    graph.validate()?;
+    let information_sqrt = graph.validated_information_sqrt()?;
     let start = Instant::now();
-    let chi2_initial = graph.chi2();
-    let problem = Problem::new(graph, config.cost)?;
+    let problem = Problem::new(graph, config.cost, config.linear_solver, information_sqrt)?;
+    let cost_initial = problem.cost_at(graph, &graph.poses);
+    // Without kernels the g2o cost is χ² (as ‖U e‖² instead of eᵀΩe).
+    let cost_is_chi2 = config.cost == Cost::G2o && graph.edges.iter().all(|e| e.kernel.is_none());
+    let chi2_initial = if cost_is_chi2 {
+        cost_initial
+    } else {
+        graph.chi2()
+    };
     let mut solver = config.linear_solver.make()?;
     let n = problem.pattern.dim();
     let mut report = OptimizeReport {
         iterations: 0,
+        factorizations: 0,
         chi2_initial,
         chi2_final: chi2_initial,
-        cost_initial: problem.cost_at(graph, &graph.poses),
+        cost_initial,
         cost_final: 0.0,
         converged: false,
         seconds: 0.0,
@@ -376,7 +424,7 @@ pub fn optimize<G: PoseGroup>(
     }
     graph.poses = poses;
     report.cost_final = cost;
-    report.chi2_final = graph.chi2();
+    report.chi2_final = if cost_is_chi2 { cost } else { graph.chi2() };
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }
@@ -391,7 +439,13 @@ struct IterationState<'a> {
 impl IterationState<'_> {
     /// δ = −H⁻¹ g with the current values (damped by the caller if needed).
     fn solve(&mut self, values: &[f64]) -> Option<Vec<f64>> {
-        self.solver.factor(values).ok()?;
+        let mut step: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
+        self.solver.factor_solve(values, &mut step).ok()?;
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
+
+    /// δ = −H'⁻¹ g with the current gradient and the last factorisation H'.
+    fn solve_with_last_factor(&mut self) -> Option<Vec<f64>> {
         let mut step: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
         self.solver.solve(&mut step);
         step.iter().all(|v| v.is_finite()).then_some(step)
@@ -402,8 +456,48 @@ fn relative_decrease(old: f64, new: f64) -> f64 {
     (old - new) / old.abs().max(f64::MIN_POSITIVE)
 }
 
+impl OptimizerConfig {
+    /// Whether going from cost `old` to `new` changes the cost by less than the tolerances
+    /// (a decrease below either, or a rise: at noise level).
+    fn negligible_change(&self, old: f64, new: f64) -> bool {
+        relative_decrease(old, new).abs() < self.relative_tolerance
+            || (old - new).abs() < self.absolute_tolerance
+    }
+}
+
 /// Most step halvings per Gauss-Newton iteration.
 const MAX_HALVINGS: usize = 8;
+
+/// The final-iteration shortcut of [`gauss_newton`] is tried only after a step that lowered
+/// the cost by less than this fraction (the quadratic-convergence regime).
+const REUSE_FACTOR_BELOW: f64 = 0.1;
+
+/// The Gauss-Newton iteration at `poses` decided from the previous factorisation H' of the
+/// normal equations, when it is the final one: the step δ = −H'⁻¹ g (g the current
+/// gradient) is taken and convergence declared if both the model decrease −gᵀδ and the
+/// actual decrease are below the tolerances. Near the optimum H' differs from the current
+/// H by O(‖last step‖), so this is the test a full iteration would make, without its
+/// factorisation. None: not (verifiably) converged, do a full iteration.
+fn final_step_with_last_factor<G: PoseGroup>(
+    graph: &PoseGraph<G>,
+    config: &OptimizerConfig,
+    state: &mut IterationState,
+    poses: &[G::Pose],
+    cost: f64,
+) -> Option<(Vec<G::Pose>, f64)> {
+    let step = state.solve_with_last_factor()?;
+    let predicted: f64 = -step
+        .iter()
+        .zip(&state.gradient)
+        .map(|(d, g)| d * g)
+        .sum::<f64>();
+    if !(predicted >= 0.0 && config.negligible_change(cost, cost - predicted)) {
+        return None;
+    }
+    let candidate = apply_step::<G>(state.problem, poses, &step);
+    let new_cost = state.problem.cost_at(graph, &candidate);
+    (new_cost <= cost && config.negligible_change(cost, new_cost)).then_some((candidate, new_cost))
+}
 
 fn gauss_newton<G: PoseGroup>(
     graph: &PoseGraph<G>,
@@ -413,14 +507,26 @@ fn gauss_newton<G: PoseGroup>(
     cost: &mut f64,
     report: &mut OptimizeReport,
 ) -> Result<()> {
+    let mut last_decrease = f64::INFINITY;
     while report.iterations < config.max_iterations {
         state
             .problem
             .build(graph, poses, &mut state.values, &mut state.gradient);
+        if last_decrease < REUSE_FACTOR_BELOW {
+            let last = final_step_with_last_factor(graph, config, state, poses, *cost);
+            if let Some((candidate, new_cost)) = last {
+                report.iterations += 1;
+                *poses = candidate;
+                *cost = new_cost;
+                report.converged = true;
+                break;
+            }
+        }
         let values = std::mem::take(&mut state.values);
         let step = state.solve(&values);
         state.values = values;
         report.iterations += 1;
+        report.factorizations += 1;
         let Some(step) = step else {
             return Err(Error::msg(
                 "Gauss-Newton: the normal equations are singular (is every pose connected to \
@@ -446,16 +552,18 @@ fn gauss_newton<G: PoseGroup>(
         let Some((candidate, new_cost)) = best else {
             // No descent along the GN direction: at a minimum if the rise is at noise level,
             // else stalled (reported as not converged).
-            report.converged = relative_decrease(*cost, lowest_tried) > -config.relative_tolerance;
+            report.converged = config.negligible_change(*cost, lowest_tried);
             break;
         };
         let decrease = relative_decrease(*cost, new_cost);
+        let negligible = config.negligible_change(*cost, new_cost);
         *poses = candidate;
         *cost = new_cost;
-        if decrease < config.relative_tolerance {
+        if negligible {
             report.converged = true;
             break;
         }
+        last_decrease = decrease;
     }
     Ok(())
 }
@@ -485,6 +593,7 @@ fn levenberg_marquardt<G: PoseGroup>(
         }
         let step = state.solve(&damped);
         report.iterations += 1;
+        report.factorizations += 1;
         let accepted = step.and_then(|step| {
             let candidate = apply_step::<G>(state.problem, poses, &step);
             let new_cost = state.problem.cost_at(graph, &candidate);
@@ -492,12 +601,12 @@ fn levenberg_marquardt<G: PoseGroup>(
         });
         match accepted {
             Some((candidate, new_cost)) => {
-                let decrease = relative_decrease(*cost, new_cost);
+                let negligible = config.negligible_change(*cost, new_cost);
                 *poses = candidate;
                 *cost = new_cost;
                 lambda = (lambda / 10.0).max(1e-12);
                 rebuild = true;
-                if decrease < config.relative_tolerance {
+                if negligible {
                     report.converged = true;
                     break;
                 }
