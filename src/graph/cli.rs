@@ -1,5 +1,5 @@
 //! `gridslam posegraph IN.g2o [--out OUT.g2o] [--method gn|lm] [--init file|chordal]
-//! [--max-iterations N] [--cost g2o|sesync] [--solver qdldl|faer] [--json]`.
+//! [--max-iterations N] [--cost g2o|sesync] [--solver supernodal|faer|qdldl] [--json]`.
 
 use crate::error::{Error, Result};
 use crate::graph::g2o::{AnyG2o, G2oGraph, read_g2o_any, write_g2o};

@@ -42,6 +42,10 @@ pub struct BlockSlot {
     pub pos: usize,
     pub diagonal: bool,
     pub transposed: bool,
+    /// Index of the block column's first stored entry, and its number of blocks (so that
+    /// entry indices are plain arithmetic, see [`BlockPattern::value_index`]).
+    start: usize,
+    col_len: usize,
 }
 
 impl BlockPattern {
@@ -127,13 +131,29 @@ impl BlockPattern {
             Triangle::Upper => (a.min(b), a.max(b)),
             Triangle::Lower => (a.max(b), a.min(b)),
         };
-        let pos = self.col_blocks.get(col)?.binary_search(&row).ok()?;
+        let blocks = self.col_blocks.get(col)?;
+        let pos = blocks.binary_search(&row).ok()?;
         Some(BlockSlot {
             col,
             pos,
             diagonal: row == col,
             transposed: row != a,
+            start: self.colptr[col * self.block],
+            col_len: blocks.len(),
         })
+    }
+
+    /// Start of scalar column `cc` of the slot's block column: every column holds
+    /// `col_len − 1` full blocks plus its part of the diagonal block (cc + 1 rows for upper,
+    /// b − cc for lower).
+    #[inline]
+    fn column_start(&self, slot: BlockSlot, cc: usize) -> usize {
+        let b = self.block;
+        let full = cc * b * (slot.col_len - 1);
+        match self.triangle {
+            Triangle::Upper => slot.start + full + cc * (cc + 1) / 2,
+            Triangle::Lower => slot.start + full + cc * b - (cc * cc - cc) / 2,
+        }
     }
 
     /// Offset of entry (rr, ·) of the slot's block within scalar column `cc` of its block
@@ -154,7 +174,7 @@ impl BlockPattern {
     /// blocks: only the stored triangle, rr ≤ cc for upper, rr ≥ cc for lower).
     #[inline]
     pub fn value_index(&self, slot: BlockSlot, rr: usize, cc: usize) -> usize {
-        self.colptr[slot.col * self.block + cc] + self.offset_in_column(slot, rr, cc)
+        self.column_start(slot, cc) + self.offset_in_column(slot, rr, cc)
     }
 
     /// Adds the block `m` = H[a, b] (row-major, `stride` columns per row) at the slot of
@@ -164,7 +184,7 @@ impl BlockPattern {
     pub fn add_block(&self, values: &mut [f64], slot: BlockSlot, m: &[f64], stride: usize) {
         let b = self.block;
         for cc in 0..b {
-            let start = self.colptr[slot.col * b + cc];
+            let start = self.column_start(slot, cc);
             let rows = match (slot.diagonal, self.triangle) {
                 (false, _) => 0..b,
                 (true, Triangle::Upper) => 0..cc + 1,
@@ -237,6 +257,41 @@ mod tests {
             (s.col, s.pos, s.diagonal, s.transposed),
             (0, 2, false, false)
         );
+    }
+
+    #[test]
+    fn value_index_finds_every_stored_entry() {
+        let pairs = [(0, 3), (1, 3), (2, 3), (0, 1), (4, 1), (2, 4)];
+        for triangle in [Triangle::Upper, Triangle::Lower] {
+            for b in [1, 2, 3, 6] {
+                let p = BlockPattern::with_triangle(b, 5, &pairs, triangle);
+                let mut seen = vec![false; p.nnz()];
+                for a in 0..5 {
+                    for c in 0..5 {
+                        let Some(slot) = p.slot(a, c) else { continue };
+                        if slot.transposed {
+                            continue;
+                        }
+                        for rr in 0..b {
+                            for cc in 0..b {
+                                let stored = !slot.diagonal
+                                    || (triangle == Triangle::Upper && rr <= cc)
+                                    || (triangle == Triangle::Lower && rr >= cc);
+                                if !stored {
+                                    continue;
+                                }
+                                let (row, col) = (a * b + rr, c * b + cc);
+                                let k = p.value_index(slot, rr, cc);
+                                assert!(p.colptr[col] <= k && k < p.colptr[col + 1]);
+                                assert_eq!(p.rowval[k], row);
+                                seen[k] = true;
+                            }
+                        }
+                    }
+                }
+                assert!(seen.iter().all(|&s| s), "{triangle:?} b={b}");
+            }
+        }
     }
 
     #[test]
