@@ -35,22 +35,23 @@ pub enum Cost {
 }
 
 /// One edge's residual and its Jacobians with respect to the two poses (row-major, `rows` ×
-/// DOF used). Fixed-capacity arrays so that the per-edge work allocates nothing.
+/// DOF used, at most R rows: [`MAX_DOF`] for the g2o cost, [`MAX_RESIDUAL`] for SE-Sync's).
+/// Fixed-capacity arrays so that the per-edge work allocates nothing.
 #[derive(Clone, Copy, Debug)]
-pub struct Linearized {
+pub struct Linearized<const R: usize> {
     pub rows: usize,
-    pub residual: [f64; MAX_RESIDUAL],
-    pub jac_from: [[f64; MAX_DOF]; MAX_RESIDUAL],
-    pub jac_to: [[f64; MAX_DOF]; MAX_RESIDUAL],
+    pub residual: [f64; R],
+    pub jac_from: [[f64; MAX_DOF]; R],
+    pub jac_to: [[f64; MAX_DOF]; R],
 }
 
-impl Linearized {
+impl<const R: usize> Linearized<R> {
     fn zeros(rows: usize) -> Self {
         Self {
             rows,
-            residual: [0.0; MAX_RESIDUAL],
-            jac_from: [[0.0; MAX_DOF]; MAX_RESIDUAL],
-            jac_to: [[0.0; MAX_DOF]; MAX_RESIDUAL],
+            residual: [0.0; R],
+            jac_from: [[0.0; MAX_DOF]; R],
+            jac_to: [[0.0; MAX_DOF]; R],
         }
     }
 }
@@ -98,14 +99,14 @@ pub trait PoseGroup: Copy + Clone + std::fmt::Debug + Default + Send + Sync + 's
         x_from: &Self::Pose,
         x_to: &Self::Pose,
         jacobians: bool,
-    ) -> Linearized;
+    ) -> Linearized<MAX_DOF>;
     /// Unweighted SE-Sync residual (first D² rotation entries, then D translation entries).
     fn sesync_linearize(
         z: &Self::Pose,
         x_from: &Self::Pose,
         x_to: &Self::Pose,
         jacobians: bool,
-    ) -> Linearized;
+    ) -> Linearized<MAX_RESIDUAL>;
 
     /// Pose from its g2o fields (`x y θ`, or `x y z qx qy qz qw`).
     fn pose_from_fields(fields: &[f64]) -> Self::Pose;
@@ -147,7 +148,7 @@ fn sesync_linearize_generic<const D: usize>(
     x_from: &Rigid<D>,
     x_to: &Rigid<D>,
     jacobians: bool,
-) -> Linearized {
+) -> Linearized<MAX_RESIDUAL> {
     let rot_rows = D * D;
     let mut out = Linearized::zeros(rot_rows + D);
     let rot_err = x_to.rotation - x_from.rotation * z.rotation;
@@ -202,7 +203,7 @@ fn g2o_linearize_generic<const D: usize>(
     x_to: &Rigid<D>,
     jacobians: bool,
     rot_param: impl Fn(&SMatrix<f64, D, D>) -> ([f64; 3], [[f64; 3]; 3]),
-) -> Linearized {
+) -> Linearized<MAX_DOF> {
     let nrot = rotation_dof(D);
     let dof = D + nrot;
     let mut out = Linearized::zeros(dof);
@@ -353,13 +354,23 @@ impl PoseGroup for Se2 {
             .unwrap_or(0.0);
         (info[(2, 2)], tau)
     }
-    fn g2o_linearize(z: &Rigid2, x_from: &Rigid2, x_to: &Rigid2, jacobians: bool) -> Linearized {
+    fn g2o_linearize(
+        z: &Rigid2,
+        x_from: &Rigid2,
+        x_to: &Rigid2,
+        jacobians: bool,
+    ) -> Linearized<MAX_DOF> {
         g2o_linearize_generic(z, x_from, x_to, jacobians, |r| {
             let theta = r[(1, 0)].atan2(r[(0, 0)]);
             ([theta, 0.0, 0.0], [[1.0, 0.0, 0.0], [0.0; 3], [0.0; 3]])
         })
     }
-    fn sesync_linearize(z: &Rigid2, x_from: &Rigid2, x_to: &Rigid2, jacobians: bool) -> Linearized {
+    fn sesync_linearize(
+        z: &Rigid2,
+        x_from: &Rigid2,
+        x_to: &Rigid2,
+        jacobians: bool,
+    ) -> Linearized<MAX_RESIDUAL> {
         sesync_linearize_generic(z, x_from, x_to, jacobians)
     }
     fn pose_from_fields(f: &[f64]) -> Rigid2 {
@@ -444,10 +455,20 @@ impl PoseGroup for Se3 {
             .unwrap_or(0.0);
         (kappa, tau)
     }
-    fn g2o_linearize(z: &Rigid3, x_from: &Rigid3, x_to: &Rigid3, jacobians: bool) -> Linearized {
+    fn g2o_linearize(
+        z: &Rigid3,
+        x_from: &Rigid3,
+        x_to: &Rigid3,
+        jacobians: bool,
+    ) -> Linearized<MAX_DOF> {
         g2o_linearize_generic(z, x_from, x_to, jacobians, quaternion_vector_param)
     }
-    fn sesync_linearize(z: &Rigid3, x_from: &Rigid3, x_to: &Rigid3, jacobians: bool) -> Linearized {
+    fn sesync_linearize(
+        z: &Rigid3,
+        x_from: &Rigid3,
+        x_to: &Rigid3,
+        jacobians: bool,
+    ) -> Linearized<MAX_RESIDUAL> {
         sesync_linearize_generic(z, x_from, x_to, jacobians)
     }
     fn pose_from_fields(f: &[f64]) -> Rigid3 {
@@ -483,11 +504,11 @@ mod tests {
     use super::*;
 
     /// Central-difference Jacobian check of the analytic ones.
-    fn check_jacobians<G: PoseGroup>(
+    fn check_jacobians<G: PoseGroup, const R: usize>(
         z: G::Pose,
         a: G::Pose,
         b: G::Pose,
-        lin: fn(&G::Pose, &G::Pose, &G::Pose, bool) -> Linearized,
+        lin: fn(&G::Pose, &G::Pose, &G::Pose, bool) -> Linearized<R>,
     ) {
         let analytic = lin(&z, &a, &b, true);
         let h = 1e-6;
@@ -522,8 +543,8 @@ mod tests {
         let z = Rigid2::from_xy_yaw(1.0, 0.2, 0.3);
         let a = Rigid2::from_xy_yaw(0.5, -1.0, 1.2);
         let b = Rigid2::from_xy_yaw(1.7, 0.1, 1.9);
-        check_jacobians::<Se2>(z, a, b, Se2::g2o_linearize);
-        check_jacobians::<Se2>(z, a, b, Se2::sesync_linearize);
+        check_jacobians::<Se2, _>(z, a, b, Se2::g2o_linearize);
+        check_jacobians::<Se2, _>(z, a, b, Se2::sesync_linearize);
     }
 
     #[test]
@@ -531,8 +552,8 @@ mod tests {
         let z = Rigid3::from_translation_quaternion([1.0, 0.2, -0.3], [0.1, 0.2, -0.1, 0.95]);
         let a = Rigid3::from_translation_quaternion([0.5, -1.0, 0.2], [-0.3, 0.1, 0.4, 0.8]);
         let b = Rigid3::from_translation_quaternion([1.7, 0.1, 0.6], [0.2, 0.3, 0.1, 0.9]);
-        check_jacobians::<Se3>(z, a, b, Se3::g2o_linearize);
-        check_jacobians::<Se3>(z, a, b, Se3::sesync_linearize);
+        check_jacobians::<Se3, _>(z, a, b, Se3::g2o_linearize);
+        check_jacobians::<Se3, _>(z, a, b, Se3::sesync_linearize);
     }
 
     #[test]

@@ -9,7 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::error::{Error, Result};
-use crate::graph::group::{Cost, Linearized, MAX_DOF, PoseGroup};
+use crate::graph::group::{Cost, Linearized, MAX_DOF, MAX_RESIDUAL, PoseGroup};
 use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
 use crate::graph::sparse::{BlockPattern, BlockSlot, Triangle};
 use crate::graph::{Kernel, PoseGraph};
@@ -114,7 +114,6 @@ enum Whitening {
 
 /// The fixed structure of the problem.
 struct Problem {
-    cost: Cost,
     /// Variable index of each pose (None for anchors).
     var_of_pose: Vec<Option<usize>>,
     pattern: BlockPattern,
@@ -179,7 +178,6 @@ impl Problem {
         }
         let diagonal = pattern.diagonal_indices();
         Ok(Self {
-            cost,
             var_of_pose,
             pattern,
             terms,
@@ -188,59 +186,86 @@ impl Problem {
         })
     }
 
-    /// Whitened residual (and Jacobians) of one edge at `poses`.
-    fn linearize<G: PoseGroup>(
+    /// Whitened g2o residual (and Jacobians) of edge `edge` at `poses`, U the upper
+    /// Cholesky factor of its information matrix.
+    fn linearize_g2o<G: PoseGroup>(
+        &self,
+        term: &EdgeTerm,
+        u: &[f64; MAX_DOF * MAX_DOF],
+        graph: &PoseGraph<G>,
+        poses: &[G::Pose],
+        edge: usize,
+        jacobians: bool,
+    ) -> Linearized<MAX_DOF> {
+        let e = &graph.edges[edge];
+        let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
+        let mut out = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
+        let dof = G::DOF;
+        // In place: U is upper triangular, so row r of U·x reads rows ≥ r of x only, which
+        // are still unchanged when rows are done in ascending order.
+        for r in 0..dof {
+            let row = &u[r * MAX_DOF..r * MAX_DOF + dof];
+            out.residual[r] = (r..dof).map(|m| row[m] * out.residual[m]).sum();
+            if jacobians {
+                for c in 0..dof {
+                    out.jac_from[r][c] = (r..dof).map(|m| row[m] * out.jac_from[m][c]).sum();
+                    out.jac_to[r][c] = (r..dof).map(|m| row[m] * out.jac_to[m][c]).sum();
+                }
+            }
+        }
+        out
+    }
+
+    /// Weighted SE-Sync residual (and Jacobians) of edge `edge` at `poses`.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize_sesync<G: PoseGroup>(
+        &self,
+        term: &EdgeTerm,
+        sqrt_kappa: f64,
+        sqrt_tau: f64,
+        graph: &PoseGraph<G>,
+        poses: &[G::Pose],
+        edge: usize,
+        jacobians: bool,
+    ) -> Linearized<MAX_RESIDUAL> {
+        let e = &graph.edges[edge];
+        let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
+        let mut out = G::sesync_linearize(&e.measurement, x_from, x_to, jacobians);
+        let rot_rows = G::DIM * G::DIM;
+        for r in 0..out.rows {
+            let s = if r < rot_rows { sqrt_kappa } else { sqrt_tau };
+            out.residual[r] *= s;
+            if jacobians {
+                for c in 0..G::DOF {
+                    out.jac_from[r][c] *= s;
+                    out.jac_to[r][c] *= s;
+                }
+            }
+        }
+        out
+    }
+
+    /// ρ(‖r‖²) of edge `edge` at `poses`.
+    fn edge_cost<G: PoseGroup>(
         &self,
         term: &EdgeTerm,
         graph: &PoseGraph<G>,
         poses: &[G::Pose],
         edge: usize,
-        jacobians: bool,
-    ) -> Linearized {
-        let e = &graph.edges[edge];
-        let (x_from, x_to) = (&poses[term.from], &poses[term.to]);
-        match (&term.whitening, self.cost) {
-            (Whitening::Sqrt(k), _) => {
-                let u = &self.information_sqrt[*k];
-                let mut out = G::g2o_linearize(&e.measurement, x_from, x_to, jacobians);
-                let dof = G::DOF;
-                // In place: U is upper triangular, so row r of U·x reads rows ≥ r of x only,
-                // which are still unchanged when rows are done in ascending order.
-                for r in 0..dof {
-                    let row = &u[r * MAX_DOF..r * MAX_DOF + dof];
-                    out.residual[r] = (r..dof).map(|m| row[m] * out.residual[m]).sum();
-                    if jacobians {
-                        for c in 0..dof {
-                            out.jac_from[r][c] =
-                                (r..dof).map(|m| row[m] * out.jac_from[m][c]).sum();
-                            out.jac_to[r][c] = (r..dof).map(|m| row[m] * out.jac_to[m][c]).sum();
-                        }
-                    }
-                }
-                out
+    ) -> f64 {
+        let s = match term.whitening {
+            Whitening::Sqrt(k) => {
+                let u = &self.information_sqrt[k];
+                squared_norm(&self.linearize_g2o(term, u, graph, poses, edge, false))
             }
-            (
-                Whitening::Sesync {
-                    sqrt_kappa,
-                    sqrt_tau,
-                },
-                _,
-            ) => {
-                let mut out = G::sesync_linearize(&e.measurement, x_from, x_to, jacobians);
-                let rot_rows = G::DIM * G::DIM;
-                for r in 0..out.rows {
-                    let s = if r < rot_rows { *sqrt_kappa } else { *sqrt_tau };
-                    out.residual[r] *= s;
-                    if jacobians {
-                        for c in 0..G::DOF {
-                            out.jac_from[r][c] *= s;
-                            out.jac_to[r][c] *= s;
-                        }
-                    }
-                }
-                out
-            }
-        }
+            Whitening::Sesync {
+                sqrt_kappa,
+                sqrt_tau,
+            } => squared_norm(
+                &self.linearize_sesync(term, sqrt_kappa, sqrt_tau, graph, poses, edge, false),
+            ),
+        };
+        term.kernel.map_or(s, |kernel| kernel.evaluate(s).0)
     }
 
     /// The objective Σ ρ(‖r‖²) at `poses`.
@@ -248,15 +273,11 @@ impl Problem {
         self.terms
             .iter()
             .enumerate()
-            .map(|(k, t)| {
-                let lin = self.linearize(t, graph, poses, k, false);
-                let s: f64 = lin.residual[..lin.rows].iter().map(|v| v * v).sum();
-                t.kernel.map_or(s, |kernel| kernel.evaluate(s).0)
-            })
+            .map(|(k, t)| self.edge_cost(t, graph, poses, k))
             .sum()
     }
 
-    /// Fills `values` (H, upper CSC) and `gradient` (g = Jᵀ W r) at `poses`.
+    /// Fills `values` (H, in the pattern's triangle) and `gradient` (g = Jᵀ W r) at `poses`.
     fn build<G: PoseGroup>(
         &self,
         graph: &PoseGraph<G>,
@@ -264,41 +285,72 @@ impl Problem {
         values: &mut [f64],
         gradient: &mut [f64],
     ) {
-        let dof = G::DOF;
         values.fill(0.0);
         gradient.fill(0.0);
-        let mut block = [0.0; MAX_DOF * MAX_DOF];
         for (k, t) in self.terms.iter().enumerate() {
             if t.var_from.is_none() && t.var_to.is_none() {
                 continue;
             }
-            let lin = self.linearize(t, graph, poses, k, true);
-            let rows = lin.rows;
-            let s: f64 = lin.residual[..rows].iter().map(|v| v * v).sum();
-            let w = t.kernel.map_or(1.0, |kernel| kernel.evaluate(s).1);
-            let sides = [
-                (t.var_from, t.slot_from, &lin.jac_from),
-                (t.var_to, t.slot_to, &lin.jac_to),
-            ];
-            for (var, slot, jac) in sides {
-                let (Some(var), Some(slot)) = (var, slot) else {
-                    continue;
-                };
-                // Only the stored triangle of a diagonal block is read.
-                jtj_triangle(jac, rows, dof, w, self.pattern.triangle, &mut block);
-                self.pattern.add_block(values, slot, &block, MAX_DOF);
-                for c in 0..dof {
-                    let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
-                    gradient[var * dof + c] += w * g;
+            match t.whitening {
+                Whitening::Sqrt(i) => {
+                    let u = &self.information_sqrt[i];
+                    let lin = self.linearize_g2o(t, u, graph, poses, k, true);
+                    self.accumulate(t, &lin, G::DOF, values, gradient);
                 }
-            }
-            if let Some(slot) = t.slot_between {
-                // H[from, to] = w J_fromᵀ J_to.
-                jtj(&lin.jac_from, &lin.jac_to, rows, dof, w, &mut block);
-                self.pattern.add_block(values, slot, &block, MAX_DOF);
+                Whitening::Sesync {
+                    sqrt_kappa,
+                    sqrt_tau,
+                } => {
+                    let lin = self.linearize_sesync(t, sqrt_kappa, sqrt_tau, graph, poses, k, true);
+                    self.accumulate(t, &lin, G::DOF, values, gradient);
+                }
             }
         }
     }
+
+    /// Adds one edge's w JᵀJ blocks and w Jᵀr to H and g (w the kernel's IRLS weight).
+    #[inline]
+    fn accumulate<const R: usize>(
+        &self,
+        t: &EdgeTerm,
+        lin: &Linearized<R>,
+        dof: usize,
+        values: &mut [f64],
+        gradient: &mut [f64],
+    ) {
+        let rows = lin.rows;
+        let w = t
+            .kernel
+            .map_or(1.0, |kernel| kernel.evaluate(squared_norm(lin)).1);
+        let mut block = [0.0; MAX_DOF * MAX_DOF];
+        let sides = [
+            (t.var_from, t.slot_from, &lin.jac_from),
+            (t.var_to, t.slot_to, &lin.jac_to),
+        ];
+        for (var, slot, jac) in sides {
+            let (Some(var), Some(slot)) = (var, slot) else {
+                continue;
+            };
+            // Only the stored triangle of a diagonal block is read.
+            jtj_triangle(jac, rows, dof, w, self.pattern.triangle, &mut block);
+            self.pattern.add_block(values, slot, &block, MAX_DOF);
+            for c in 0..dof {
+                let g: f64 = (0..rows).map(|r| jac[r][c] * lin.residual[r]).sum();
+                gradient[var * dof + c] += w * g;
+            }
+        }
+        if let Some(slot) = t.slot_between {
+            // H[from, to] = w J_fromᵀ J_to.
+            jtj(&lin.jac_from, &lin.jac_to, rows, dof, w, &mut block);
+            self.pattern.add_block(values, slot, &block, MAX_DOF);
+        }
+    }
+}
+
+/// ‖r‖² of a linearisation.
+#[inline]
+fn squared_norm<const R: usize>(lin: &Linearized<R>) -> f64 {
+    lin.residual[..lin.rows].iter().map(|v| v * v).sum()
 }
 
 /// out = w Aᵀ B (rows × dof each), row-major with stride MAX_DOF.
