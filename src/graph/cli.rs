@@ -37,8 +37,8 @@ pub struct PosegraphArgs {
     /// Converged when a step lowers the objective by less than this fraction...
     #[arg(long, default_value_t = OptimizerConfig::default().relative_tolerance)]
     pub tolerance: f64,
-    /// ... or by less than this (absolute; gtsam's absoluteErrorTol × 2, as the objective
-    /// here has no ½).
+    /// ... or by less than this (absolute; 0 = off; gtsam's default absoluteErrorTol
+    /// corresponds to 2e-5, as the objective here has no ½).
     #[arg(long, default_value_t = OptimizerConfig::default().absolute_tolerance)]
     pub absolute_tolerance: f64,
     /// Objective: g2o's χ² with the full information matrices, or SE-Sync's F (whose global

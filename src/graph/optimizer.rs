@@ -44,7 +44,8 @@ pub struct OptimizerConfig {
     /// Converged when an accepted step lowers the cost by less than this fraction...
     pub relative_tolerance: f64,
     /// ... or by less than this (absolute, in the cost's units: Σ of squared whitened
-    /// residuals). The default, 2e-5, is gtsam's absoluteErrorTol 1e-5 on its cost ½ Σ‖r‖².
+    /// residuals). Off (0) by default, so the relative test alone decides; gtsam's default
+    /// absoluteErrorTol 1e-5 on its cost ½ Σ‖r‖² corresponds to 2e-5 here.
     pub absolute_tolerance: f64,
     /// Sparse solver for the normal equations.
     pub linear_solver: LinearSolverKind,
@@ -60,7 +61,7 @@ impl Default for OptimizerConfig {
             max_iterations: 100,
             // gtsam's default relativeErrorTol, so that both stop after the same work.
             relative_tolerance: 1e-5,
-            absolute_tolerance: 2e-5,
+            absolute_tolerance: 0.0,
             linear_solver: LinearSolverKind::default(),
             lm_initial_lambda: 1e-5,
         }
@@ -520,6 +521,9 @@ impl OptimizerConfig {
 /// Most step halvings per Gauss-Newton iteration.
 const MAX_HALVINGS: usize = 8;
 
+/// A cost below this fraction of the initial cost is at round-off level.
+const ROUND_OFF: f64 = 1e-20;
+
 /// The final-iteration shortcut of [`gauss_newton`] is tried only after a step that lowered
 /// the cost by less than this fraction (the quadratic-convergence regime).
 const REUSE_FACTOR_BELOW: f64 = 0.1;
@@ -560,6 +564,7 @@ fn gauss_newton<G: PoseGroup>(
     report: &mut OptimizeReport,
 ) -> Result<()> {
     let mut last_decrease = f64::INFINITY;
+    let initial_cost = *cost;
     while report.iterations < config.max_iterations {
         state
             .problem
@@ -602,9 +607,11 @@ fn gauss_newton<G: PoseGroup>(
             scale *= 0.5;
         }
         let Some((candidate, new_cost)) = best else {
-            // No descent along the GN direction: at a minimum if the rise is at noise level,
-            // else stalled (reported as not converged).
-            report.converged = config.negligible_change(*cost, lowest_tried);
+            // No descent along the GN direction: at a minimum if the rise is at noise level
+            // or the cost is at round-off level (zero-residual optimum, where relative
+            // changes are noise), else stalled (reported as not converged).
+            report.converged =
+                config.negligible_change(*cost, lowest_tried) || *cost <= ROUND_OFF * initial_cost;
             break;
         };
         let decrease = relative_decrease(*cost, new_cost);
