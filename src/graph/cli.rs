@@ -1,5 +1,5 @@
 //! `gridslam posegraph IN.g2o [--out OUT.g2o] [--method gn|lm] [--init file|chordal]
-//! [--max-iterations N] [--cost g2o|sesync] [--solver qdldl|faer] [--json]`.
+//! [--max-iterations N] [--cost g2o|sesync] [--solver supernodal|faer|qdldl] [--json]`.
 
 use crate::error::{Error, Result};
 use crate::graph::g2o::{AnyG2o, G2oGraph, read_g2o_any, write_g2o};
@@ -37,8 +37,8 @@ pub struct PosegraphArgs {
     /// Converged when a step lowers the objective by less than this fraction...
     #[arg(long, default_value_t = OptimizerConfig::default().relative_tolerance)]
     pub tolerance: f64,
-    /// ... or by less than this (absolute; gtsam's absoluteErrorTol × 2, as the objective
-    /// here has no ½).
+    /// ... or by less than this (absolute; 0 = off; gtsam's default absoluteErrorTol
+    /// corresponds to 2e-5, as the objective here has no ½).
     #[arg(long, default_value_t = OptimizerConfig::default().absolute_tolerance)]
     pub absolute_tolerance: f64,
     /// Objective: g2o's χ² with the full information matrices, or SE-Sync's F (whose global
