@@ -19,6 +19,20 @@ fn gridslam(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// `gridslam run INPUT --out OUT --rerun RRD --quiet`.
+fn run_with_recording(input: &Path, out: &Path, rrd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gridslam"))
+        .arg("run")
+        .arg(input)
+        .arg("--out")
+        .arg(out)
+        .arg("--rerun")
+        .arg(rrd)
+        .arg("--quiet")
+        .output()
+        .unwrap()
+}
+
 /// What a recording holds, as rerun's decoder reads it back.
 #[derive(Debug, Default)]
 struct Contents {
@@ -84,15 +98,7 @@ fn simulated_ece_run_records_scans_trajectories_map_and_texture() {
     let simulation = sim::simulate(&config).unwrap();
     sim::write_simulation(&data, &simulation).unwrap();
     let (out, rrd) = (dir.path().join("out"), dir.path().join("sim.rrd"));
-    let o = gridslam(&[
-        "run",
-        data.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--rerun",
-        rrd.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_with_recording(&data, &out, &rrd);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = decode(&rrd);
     for entity in [
@@ -178,15 +184,7 @@ fn several_ece_datasets_get_one_root_each() {
         copy_tree(&one.join("data"), &data.join("data"));
     }
     let (out, rrd) = (dir.path().join("out"), dir.path().join("two.rrd"));
-    let o = gridslam(&[
-        "run",
-        data.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--rerun",
-        rrd.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_with_recording(&data, &out, &rrd);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = decode(&rrd);
     for root in ["/ece276a-20", "/ece276a-21"] {
@@ -210,15 +208,7 @@ fn aces_prefix_records_loop_closures() {
     let log = dir.path().join("aces_prefix.clf");
     std::fs::write(&log, prefix).unwrap();
     let (out, rrd) = (dir.path().join("out"), dir.path().join("aces.rrd"));
-    let o = gridslam(&[
-        "run",
-        log.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--rerun",
-        rrd.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_with_recording(&log, &out, &rrd);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = decode(&rrd);
     let report: serde_json::Value =
@@ -296,15 +286,7 @@ fn unwritable_recording_is_a_one_line_error_and_leaves_no_output() {
     let not_a_folder = dir.path().join("file");
     std::fs::write(&not_a_folder, "").unwrap();
     let rrd = not_a_folder.join("x.rrd");
-    let o = gridslam(&[
-        "run",
-        data.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--rerun",
-        rrd.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_with_recording(&data, &out, &rrd);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");

@@ -244,11 +244,9 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
             }
         }
     }
-    if let Some(frames) = &run.kinect {
-        let (_, poses, grid) = run.best();
-        let pose_at = |t: f64| crate::odometry::interpolate_pose(&run.times_s, poses, t);
-        let texture = crate::maps::texture::build_texture(frames, pose_at, grid, &config.texture)?;
-        let rgba = crate::maps::texture::texture_rgba_north_up(&texture, Some(grid));
+    if let Some(texture) = &run.best_texture {
+        let (_, _, grid) = run.best();
+        let rgba = crate::maps::texture::texture_rgba_north_up(texture, Some(grid));
         let geometry = texture.geometry;
         rec.log(
             &format!("{world}/texture"),

@@ -67,6 +67,9 @@ pub struct SlamRun {
     pub map_optimized: Option<OccupancyGrid>,
     /// Kinect frames for the texture stage, when the dataset has images.
     pub kinect: Option<crate::maps::texture::KinectFrames>,
+    /// The texture stage's map for the best trajectory ([`SlamRun::best`]), once
+    /// [`process_dataset`] has run it (the recorder logs it instead of rebuilding it).
+    pub best_texture: Option<crate::maps::texture::TextureMap>,
     pub report: RunReport,
 }
 
@@ -155,7 +158,7 @@ pub fn process_dataset(
     progress: bool,
 ) -> Result<SlamRun> {
     let mut run = slam(&data, config, &mut timer, progress)?;
-    timer.time("texture", || write_textures(&run, config, dir, progress))?;
+    run.best_texture = timer.time("texture", || write_textures(&run, config, dir, progress))?;
     timer.time("outputs", || write_outputs(&run, dir))?;
     let (stages, total_seconds) = timer.finish();
     run.report.stages = stages;
@@ -261,6 +264,7 @@ pub fn slam(
         map_icp,
         map_optimized,
         kinect,
+        best_texture: None,
     })
 }
 
@@ -301,8 +305,15 @@ pub const COLOUR_ICP: [u8; 3] = [30, 110, 220];
 pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
 
 /// The texture stage: `texture_{odometry,icp,optimized}.png`, each masked by its own map's
-/// free space. Skipped with a notice when the dataset has no Kinect images.
-fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) -> Result<()> {
+/// free space; returns the best trajectory's texture (the last one built, as the optimised
+/// track is added exactly when [`SlamRun::best`] picks it). Skipped with a notice when the
+/// dataset has no Kinect images.
+fn write_textures(
+    run: &SlamRun,
+    config: &Config,
+    dir: &Path,
+    progress: bool,
+) -> Result<Option<crate::maps::texture::TextureMap>> {
     let Some(frames) = &run.kinect else {
         if progress {
             eprintln!(
@@ -310,7 +321,7 @@ fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) ->
                 run.dataset_name
             );
         }
-        return Ok(());
+        return Ok(None);
     };
     let mut tracks: Vec<(&str, &[Rigid2], &OccupancyGrid)> = vec![
         ("odometry", &run.odometry, &run.map_odometry),
@@ -319,6 +330,7 @@ fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) ->
     if let (Some(poses), Some(map)) = (run.optimized(), &run.map_optimized) {
         tracks.push(("optimized", poses, map));
     }
+    let mut best = None;
     for (name, poses, grid) in tracks {
         let pose_at = |t: f64| crate::odometry::interpolate_pose(&run.times_s, poses, t);
         let texture = crate::maps::texture::build_texture(frames, pose_at, grid, &config.texture)?;
@@ -327,8 +339,9 @@ fn write_textures(run: &SlamRun, config: &Config, dir: &Path, progress: bool) ->
             &texture,
             Some(grid),
         )?;
+        best = Some(texture);
     }
-    Ok(())
+    Ok(best)
 }
 
 fn write_outputs(run: &SlamRun, dir: &Path) -> Result<()> {
