@@ -17,6 +17,7 @@ pub struct Config {
     pub dataset: crate::dataset::DatasetConfig,
     pub odometry: crate::odometry::OdometryConfig,
     pub matching: ScanToMapParams,
+    pub prediction: crate::matching::motion::PredictionConfig,
     pub loop_closure: crate::pipeline::loop_closing::LoopClosureConfig,
     pub mapping: MappingConfig,
     pub texture: crate::maps::texture::TextureConfig,
@@ -42,6 +43,7 @@ impl Config {
         section(&mut out, "odometry", &self.odometry);
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
+        section(&mut out, "prediction", &self.prediction);
         section(&mut out, "loop_closure", &self.loop_closure);
         section(
             &mut out,

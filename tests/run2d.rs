@@ -129,6 +129,33 @@ fn intel_runs_all_scans_into_maps() {
     );
     let png = image::open(out.join("map_optimized.png")).unwrap();
     assert!(png.width() > 400 && png.height() > 400);
+
+    // Global consistency, measured: Stachniss' GMapping solution of the same log (the
+    // "corrected" log, 910 scans) as the reference. The old default (uncalibrated odometry
+    // seeds, no translation prior) was 2.3 m (ICP) and 2.0 m (optimised) off it.
+    let raw = gridslam::dataset::carmen::read_log(&log, true).unwrap();
+    let corrected = gridslam::dataset::carmen::read_log(
+        &common::real_data("carmen/corrected_stachniss/intel-corrected.log.gz"),
+        true,
+    )
+    .unwrap();
+    let reference = gridslam::eval::reference::restamp_corrected(&raw, &corrected);
+    assert!(reference.len() > 850, "{} of 910 matched", reference.len());
+    let ate = |name: &str| {
+        let est = read_tum(&out.join(name)).unwrap();
+        // Exact stamps: the raw log's bursts put scans 1 ms apart.
+        let exact = gridslam::eval::ate::AteParams {
+            max_time_diff_s: 1e-5,
+        };
+        let r = gridslam::eval::ate::evaluate_with(&reference, &est, &exact);
+        assert_eq!(r.matched, reference.len());
+        println!("intel {name}: ATE vs GMapping {:.3} m", r.ate_rmse_m);
+        r.ate_rmse_m
+    };
+    let (icp, optimized) = (ate("trajectory_icp.tum"), ate("trajectory_optimized.tum"));
+    assert!(optimized <= 0.2, "optimised {optimized} m from GMapping");
+    assert!(icp <= 0.5, "ICP {icp} m from GMapping");
+    assert!(optimized < icp);
 }
 
 /// The first `lines` lines of the ACES log, as a plain `.clf`.

@@ -5,6 +5,7 @@
 pub mod ate;
 pub mod kitti;
 pub mod map;
+pub mod reference;
 pub mod relations;
 
 use crate::error::{Error, Result};

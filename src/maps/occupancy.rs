@@ -90,7 +90,10 @@ pub struct MappingConfig {
     pub growth_margin_m: f64,
     /// After mapping, an occupied cell with fewer beam endpoints than this fraction of its
     /// busiest 8-neighbour becomes unknown: range noise scatters a few endpoints behind a wall
-    /// where no beam clears them (see `OccupancyGrid::suppress_spill`); 0 keeps every cell.
+    /// where no beam clears them (see `OccupancyGrid::suppress_spill`), and a pass whose pose
+    /// is a couple of centimetres off draws a second row of wall behind the first; 0 keeps
+    /// every cell. (Demo: 0.1 → 0.5 raised the occupied IoU by 0.03–0.04 at three ICP
+    /// settings.)
     pub spill_min_hit_fraction: f64,
 }
 
@@ -106,7 +109,7 @@ impl Default for MappingConfig {
             min_translation_m: 0.1,
             min_rotation_rad: 0.05,
             growth_margin_m: 5.0,
-            spill_min_hit_fraction: 0.1,
+            spill_min_hit_fraction: 0.5,
         }
     }
 }

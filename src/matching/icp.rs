@@ -251,6 +251,29 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
     initial: &Rigid<D>,
     params: &IcpParams,
 ) -> IcpResult<D> {
+    align_with_prior(source, target, initial, None, params)
+}
+
+/// A prior on where the source frame's origin lands in the target frame (the predicted sensor
+/// position), weighted like this many perfectly fitting correspondences.
+#[derive(Clone, Copy, Debug)]
+pub struct TranslationPrior<const D: usize> {
+    pub position: Point<D>,
+    pub weight: f64,
+}
+
+/// [`align`] with an optional [`TranslationPrior`]: one more Kabsch pair, from the source
+/// origin to the prior position. Where the scan constrains the translation (hundreds of
+/// pairs) the prior barely moves it; along a featureless corridor, where point-to-point pairs
+/// only add noise, it keeps the prediction's (odometry's) translation. Rotation about the
+/// sensor is untouched: the pair's residual does not depend on it.
+pub fn align_with_prior<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
+    source: &[Point<D>],
+    target: &T,
+    initial: &Rigid<D>,
+    prior: Option<&TranslationPrior<D>>,
+    params: &IcpParams,
+) -> IcpResult<D> {
     let max_d2 = params.max_correspondence_m * params.max_correspondence_m;
     let kernel_scale = params.max_correspondence_m * params.kernel_scale_fraction;
     let fill_step_m = REUSE_FILL_STEP_FRACTION * params.max_correspondence_m;
@@ -284,7 +307,12 @@ pub fn align<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
             },
         );
         // Kabsch needs at least D pairs to fix a rotation.
-        let Some(update) = sums.solve().filter(|_| sums.total_weight() > 0.0) else {
+        let scan_weight = sums.total_weight();
+        let mut sums = sums;
+        if let Some(prior) = prior.filter(|p| p.weight > 0.0) {
+            sums.add(&transform.translation, &prior.position, prior.weight);
+        }
+        let Some(update) = sums.solve().filter(|_| scan_weight > 0.0) else {
             break;
         };
         transform = update.compose(&transform);

@@ -10,6 +10,6 @@ pub mod voxel;
 
 pub use adaptive::AdaptiveThreshold;
 pub use icp::{IcpParams, IcpResult, KdTarget, NearestNeighbours, RobustKernel, align};
-pub use motion::ConstantVelocity;
+pub use motion::{ConstantVelocity, OdometryCalibration, OdometryCorrection, PredictionConfig};
 pub use scan_to_map::{Registered, ScanToMap, ScanToMapParams};
 pub use voxel::{NeighbourSearch, VoxelDownsampler, VoxelFilter, VoxelMap, voxel_downsample};

@@ -1,8 +1,11 @@
 //! Constant-velocity motion prediction, generic over the dimension: the next pose is the last
 //! pose moved once more by the last frame-to-frame motion (KISS-ICP's `last_pose · last_delta`).
-//! Used where no odometry is available (KITTI); the 2D robot predicts from its encoders instead.
+//! Used where no odometry is available (KITTI); the 2D robot predicts from its encoders instead,
+//! through an [`OdometryCalibration`] learned online from the registered poses.
 
-use crate::geometry::Rigid;
+use crate::geometry::{Rigid, Rigid2, wrap_angle};
+use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
 
 /// Remembers the last pose and the last relative motion; predicts `T_world_sensor` for the next
 /// frame.
@@ -40,6 +43,157 @@ impl<const D: usize> ConstantVelocity<D> {
     }
 }
 
+/// How the 2D ICP seed is predicted from wheel odometry (`[prediction]` in the config).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredictionConfig {
+    /// Correct the odometry increments that seed ICP with a calibration learned online from
+    /// the registered poses: yaw += a·Δyaw + b·Δforward, forward distance ×= 1 + c. Point-to-
+    /// point ICP keeps a few per cent of its seed's error, so a systematic odometry error (Intel's
+    /// turns ~3°/m while driving straight) would otherwise become a systematic heading drift.
+    pub calibrate_odometry: bool,
+    /// Also learn the forward-distance scale c (off: c = 0). On ACES the reference relations
+    /// keep the odometry's distances, and ICP's distances along corridors are the weaker ones.
+    pub calibrate_forward_scale: bool,
+    /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
+    /// follows slow changes (load, floor, tyre wear).
+    pub calibration_window_scans: f64,
+    /// Intervals whose yaw disagrees with the odometry by more than this (rad) after
+    /// correction are not learned from (slip, bumps, a bad ICP fit).
+    pub calibration_max_yaw_error_rad: f64,
+    /// ... or whose forward distance disagrees by more than this (m).
+    pub calibration_max_forward_error_m: f64,
+    /// Bound on every coefficient (|a|, |b| in rad/m, |c|): a fit outside it is clamped.
+    pub calibration_max_coefficient: f64,
+}
+
+impl Default for PredictionConfig {
+    fn default() -> Self {
+        Self {
+            calibrate_odometry: true,
+            calibrate_forward_scale: false,
+            calibration_window_scans: 500.0,
+            calibration_max_yaw_error_rad: 0.05,
+            calibration_max_forward_error_m: 0.1,
+            calibration_max_coefficient: 0.2,
+        }
+    }
+}
+
+/// The learned odometry correction (plain data; reported in `report.json`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct OdometryCorrection {
+    /// Yaw error per radian the odometry turned (a; −0.04 = odometry turns 4 % too far).
+    pub yaw_per_rad: f64,
+    /// Yaw error per metre driven forward (b, rad/m; wheel-radius mismatch).
+    pub yaw_per_m: f64,
+    /// Relative forward-distance error (c; −0.04 = odometry overestimates distance by 4 %).
+    pub forward_scale: f64,
+}
+
+impl OdometryCorrection {
+    /// The corrected increment `T_prev_next` for an odometry increment.
+    pub fn apply(&self, odometry_increment: &Rigid2) -> Rigid2 {
+        let [dx, dy, dyaw] = odometry_increment.to_xy_yaw();
+        let yaw = dyaw * (1.0 + self.yaw_per_rad) + self.yaw_per_m * dx;
+        Rigid2::from_xy_yaw(dx * (1.0 + self.forward_scale), dy, yaw)
+    }
+}
+
+/// Online least squares with exponential forgetting for [`OdometryCorrection`]: each
+/// registered interval contributes its yaw residual against (Δyaw, Δforward) and its forward
+/// residual against Δforward. Deterministic: the estimate depends only on the sequence fed in.
+#[derive(Clone, Debug)]
+pub struct OdometryCalibration {
+    config: PredictionConfig,
+    /// Normal equations of the yaw model (a, b).
+    yaw_normal: Matrix2<f64>,
+    yaw_rhs: Vector2<f64>,
+    /// Normal equation of the forward model (c).
+    forward_normal: f64,
+    forward_rhs: f64,
+    correction: OdometryCorrection,
+    /// Intervals learned from / rejected by the error gates.
+    pub learned: usize,
+    pub rejected: usize,
+}
+
+/// Ridge weight keeping the fit at zero until the data carries information (a few turns or
+/// metres): in units of rad² (Δyaw²) and m² (Δforward²).
+const PRIOR_WEIGHT: f64 = 1e-3;
+
+impl OdometryCalibration {
+    pub fn new(config: PredictionConfig) -> Self {
+        Self {
+            config,
+            yaw_normal: Matrix2::identity() * PRIOR_WEIGHT,
+            yaw_rhs: Vector2::zeros(),
+            forward_normal: PRIOR_WEIGHT,
+            forward_rhs: 0.0,
+            correction: OdometryCorrection::default(),
+            learned: 0,
+            rejected: 0,
+        }
+    }
+
+    pub fn correction(&self) -> &OdometryCorrection {
+        &self.correction
+    }
+
+    /// The seed increment for an odometry increment (unchanged when calibration is off).
+    pub fn correct(&self, odometry_increment: &Rigid2) -> Rigid2 {
+        match self.config.calibrate_odometry {
+            true => self.correction.apply(odometry_increment),
+            false => *odometry_increment,
+        }
+    }
+
+    /// Learns from one interval between two registered scans: what odometry said and what
+    /// registration found.
+    pub fn observe(&mut self, odometry_increment: &Rigid2, registered_increment: &Rigid2) {
+        if !self.config.calibrate_odometry {
+            return;
+        }
+        let [odo_forward_m, _, odo_yaw_rad] = odometry_increment.to_xy_yaw();
+        let [reg_forward_m, _, reg_yaw_rad] = registered_increment.to_xy_yaw();
+        let predicted = self.correction.apply(odometry_increment);
+        let yaw_error = wrap_angle(reg_yaw_rad - predicted.yaw());
+        let forward_error = reg_forward_m - predicted.x();
+        if yaw_error.abs() > self.config.calibration_max_yaw_error_rad
+            || forward_error.abs() > self.config.calibration_max_forward_error_m
+        {
+            self.rejected += 1;
+            return;
+        }
+        self.learned += 1;
+        let keep = 1.0 - 1.0 / self.config.calibration_window_scans.max(1.0);
+        let prior = Matrix2::identity() * PRIOR_WEIGHT;
+        let regressors = Vector2::new(odo_yaw_rad, odo_forward_m);
+        let yaw_residual = wrap_angle(reg_yaw_rad - odo_yaw_rad);
+        // Forget towards the prior, not towards zero information.
+        self.yaw_normal =
+            prior + (self.yaw_normal - prior) * keep + regressors * regressors.transpose();
+        self.yaw_rhs = self.yaw_rhs * keep + regressors * yaw_residual;
+        self.forward_normal =
+            PRIOR_WEIGHT + (self.forward_normal - PRIOR_WEIGHT) * keep + odo_forward_m.powi(2);
+        self.forward_rhs =
+            self.forward_rhs * keep + odo_forward_m * (reg_forward_m - odo_forward_m);
+        let bound = self.config.calibration_max_coefficient;
+        let yaw_fit = self
+            .yaw_normal
+            .cholesky()
+            .map_or(Vector2::zeros(), |c| c.solve(&self.yaw_rhs));
+        self.correction = OdometryCorrection {
+            yaw_per_rad: yaw_fit.x.clamp(-bound, bound),
+            yaw_per_m: yaw_fit.y.clamp(-bound, bound),
+            forward_scale: match self.config.calibrate_forward_scale {
+                true => (self.forward_rhs / self.forward_normal).clamp(-bound, bound),
+                false => 0.0,
+            },
+        };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +228,64 @@ mod tests {
         }
         assert!((cv.predict().translation - pose.translation).norm() < 1e-12);
         assert!((cv.last_delta().translation - step.translation).norm() < 1e-12);
+    }
+
+    /// Odometry with a known systematic error (turns 5 % too far, drifts 0.05 rad per metre
+    /// forward, overstates distance by 3 %) against the true motion: the fit recovers it.
+    #[test]
+    fn calibration_recovers_a_known_odometry_error() {
+        let config = PredictionConfig {
+            calibrate_forward_scale: true,
+            ..PredictionConfig::default()
+        };
+        let mut calibration = OdometryCalibration::new(config);
+        let truth = OdometryCorrection {
+            yaw_per_rad: -0.05 / 1.05,
+            yaw_per_m: 0.05,
+            forward_scale: -0.03 / 1.03,
+        };
+        for k in 0..2000 {
+            // A deterministic mix of forward motion and turns of both signs.
+            let forward_m = 0.05 + 0.05 * ((k % 7) as f64 / 6.0);
+            let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
+            let odometry = Rigid2::from_xy_yaw(forward_m, 0.0, yaw_rad);
+            calibration.observe(&odometry, &truth.apply(&odometry));
+        }
+        let learned = calibration.correction();
+        assert!(
+            (learned.yaw_per_rad - truth.yaw_per_rad).abs() < 1e-3,
+            "{learned:?}"
+        );
+        assert!(
+            (learned.yaw_per_m - truth.yaw_per_m).abs() < 1e-3,
+            "{learned:?}"
+        );
+        assert!(
+            (learned.forward_scale - truth.forward_scale).abs() < 1e-3,
+            "{learned:?}"
+        );
+        assert_eq!((calibration.learned, calibration.rejected), (2000, 0));
+        // The corrected prediction now matches the motion.
+        let odometry = Rigid2::from_xy_yaw(0.1, 0.0, 0.02);
+        let [x, _, yaw] = calibration.correct(&odometry).to_xy_yaw();
+        let [tx, _, tyaw] = truth.apply(&odometry).to_xy_yaw();
+        assert!((x - tx).abs() < 1e-4 && (yaw - tyaw).abs() < 1e-4);
+    }
+
+    /// A gross disagreement (a failed fit, a wheel slip) is not learned from; with the feature
+    /// off the increment passes through untouched.
+    #[test]
+    fn calibration_ignores_outliers_and_can_be_off() {
+        let mut calibration = OdometryCalibration::new(PredictionConfig::default());
+        let odometry = Rigid2::from_xy_yaw(0.1, 0.0, 0.0);
+        calibration.observe(&odometry, &Rigid2::from_xy_yaw(0.1, 0.0, 0.3));
+        assert_eq!((calibration.learned, calibration.rejected), (0, 1));
+        assert_eq!(*calibration.correction(), OdometryCorrection::default());
+        let off = OdometryCalibration::new(PredictionConfig {
+            calibrate_odometry: false,
+            ..PredictionConfig::default()
+        });
+        let turned = Rigid2::from_xy_yaw(0.1, 0.02, 0.05);
+        assert_eq!(off.correct(&turned), turned);
     }
 }

@@ -4,7 +4,9 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
-use crate::matching::icp::{IcpParams, IcpResult, KdTarget, NearestNeighbours, align};
+use crate::matching::icp::{
+    IcpParams, IcpResult, KdTarget, NearestNeighbours, TranslationPrior, align_with_prior,
+};
 use crate::matching::voxel::{NeighbourSearch, VoxelDownsampler, VoxelMap};
 use serde::{Deserialize, Serialize};
 
@@ -77,6 +79,11 @@ pub struct ScanToMapParams {
     pub map_min_point_spacing_m: f64,
     /// How correspondences are found in the map.
     pub neighbour_search: NeighbourSearch,
+    /// Weight of the prediction's position as one more ICP pair, in perfectly fitting pairs
+    /// (0 = off; see [`crate::matching::icp::align_with_prior`]). The 2D robot's odometry
+    /// measures distance well, and a corridor gives point-to-point ICP nothing to hold on to
+    /// along it.
+    pub translation_prior_weight: f64,
     /// ICP settings (its gate is replaced by the adaptive threshold each scan).
     pub icp: IcpParams,
 }
@@ -110,6 +117,7 @@ impl Default for ScanToMapParams {
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
             neighbour_search: NeighbourSearch::KdTree,
+            translation_prior_weight: 5.0,
             icp: IcpParams {
                 reuse_correspondences: true,
                 ..IcpParams::default()
@@ -243,13 +251,17 @@ impl<const D: usize> ScanToMap<D> {
             max_correspondence_m: self.threshold.threshold_m(),
             ..self.params.icp
         };
-        let mut result = self.align_from(source, target, predicted, &icp_params);
+        let prior = TranslationPrior {
+            position: predicted.translation,
+            weight: self.params.translation_prior_weight,
+        };
+        let mut result = self.align_from(source, target, predicted, &prior, &icp_params);
         if result.inlier_fraction < self.params.retry_inlier_fraction {
             for k in 1..=self.params.retry_yaw_steps {
                 for sign in [-1.0, 1.0] {
                     let yaw = sign * k as f64 * self.params.retry_yaw_step_rad;
                     let seed = predicted.compose(&yaw_rotation(yaw));
-                    let candidate = self.align_from(source, target, &seed, &icp_params);
+                    let candidate = self.align_from(source, target, &seed, &prior, &icp_params);
                     if candidate.inlier_fraction > result.inlier_fraction {
                         result = candidate;
                     }
@@ -277,9 +289,10 @@ impl<const D: usize> ScanToMap<D> {
         source: &[Point<D>],
         target: &T,
         seed: &Rigid<D>,
+        prior: &TranslationPrior<D>,
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
-        let result = self.align_sparse_first(source, target, seed, icp_params);
+        let result = self.align_sparse_first(source, target, seed, prior, icp_params);
         if self.params.refine_threshold_m <= 0.0
             || self.params.refine_threshold_m >= icp_params.max_correspondence_m
         {
@@ -289,7 +302,13 @@ impl<const D: usize> ScanToMap<D> {
             max_correspondence_m: self.params.refine_threshold_m,
             ..*icp_params
         };
-        let refined = align(source, target, &result.transform, &refine_params);
+        let refined = align_with_prior(
+            source,
+            target,
+            &result.transform,
+            Some(prior),
+            &refine_params,
+        );
         IcpResult {
             iterations: result.iterations + refined.iterations,
             ..refined
@@ -304,15 +323,16 @@ impl<const D: usize> ScanToMap<D> {
         source: &[Point<D>],
         target: &T,
         seed: &Rigid<D>,
+        prior: &TranslationPrior<D>,
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
         let stride = self.params.sparse_stage_stride;
         if stride <= 1 || source.len() < 64 * stride {
-            return align(source, target, seed, icp_params);
+            return align_with_prior(source, target, seed, Some(prior), icp_params);
         }
         let sparse: Vec<Point<D>> = source.iter().step_by(stride).copied().collect();
-        let coarse = align(&sparse, target, seed, icp_params);
-        let full = align(source, target, &coarse.transform, icp_params);
+        let coarse = align_with_prior(&sparse, target, seed, Some(prior), icp_params);
+        let full = align_with_prior(source, target, &coarse.transform, Some(prior), icp_params);
         IcpResult {
             iterations: coarse.iterations + full.iterations,
             ..full

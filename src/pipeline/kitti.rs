@@ -273,6 +273,8 @@ impl Default for KittiConfig {
                 map_min_point_spacing_m: (map_voxel_m * map_voxel_m / max_points_per_voxel as f64)
                     .sqrt(),
                 neighbour_search: NeighbourSearch::KdTree,
+                // Constant-velocity predictions carry no independent measurement.
+                translation_prior_weight: 0.0,
                 local_map_radius_m: max_range_m,
                 // Every scan joins the map.
                 keyframe_translation_m: 0.0,

@@ -63,6 +63,11 @@ pub struct LoopClosureConfig {
     pub closure_sigma_rad: f64,
     /// Cauchy kernel width on loop-closure edges, in units of their standard deviation.
     pub closure_kernel_width: f64,
+    /// Each round first optimises with the closures' kernel this many times wider (1 = off),
+    /// then with `closure_kernel_width`: from the drifted ICP track a correct closure can be
+    /// a metre (30σ) off, where the narrow kernel alone would treat it as an outlier and
+    /// let the odometry chain win.
+    pub closure_kernel_widening: f64,
     /// Candidate search + verification + optimisation rounds (poses improve each round).
     pub rounds: usize,
     /// Only every this-many-th keyframe looks for proximity closures: neighbouring keyframes
@@ -98,6 +103,7 @@ impl Default for LoopClosureConfig {
             closure_sigma_m: 0.03,
             closure_sigma_rad: 0.01,
             closure_kernel_width: 3.0,
+            closure_kernel_widening: 10.0,
             rounds: 2,
             proximity_stride: 3,
             candidates: CandidateConfig {
@@ -374,6 +380,14 @@ pub fn close_loops(
             chi2_before = Some(graph.chi2());
         }
         let t0 = Instant::now();
+        if config.closure_kernel_widening > 1.0 {
+            set_closure_kernels(
+                &mut graph,
+                config.closure_kernel_width * config.closure_kernel_widening,
+            );
+            optimize(&mut graph, &config.optimizer)?;
+            set_closure_kernels(&mut graph, config.closure_kernel_width);
+        }
         optimize(&mut graph, &config.optimizer)?;
         report.optimization_seconds += t0.elapsed().as_secs_f64();
     }
@@ -395,6 +409,13 @@ pub fn close_loops(
         attempts,
         report,
     })
+}
+
+/// Sets the Cauchy width of every closure edge (the edges between non-consecutive poses).
+fn set_closure_kernels(graph: &mut PoseGraph<Se2>, width: f64) {
+    for edge in graph.edges.iter_mut().filter(|e| e.to != e.from + 1) {
+        edge.kernel = Some(Kernel::Cauchy { scale: width });
+    }
 }
 
 /// Verifies candidates on two threads; results keep the candidates' order, so the outcome

@@ -6,7 +6,7 @@ use crate::dataset::{self, Dataset2d, DatasetFormat};
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
 use crate::maps::{OccupancyGrid, build_map};
-use crate::matching::ScanToMap;
+use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::atomic::OutputDir;
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 use crate::outputs::{mapfiles, plot, tum};
@@ -195,7 +195,8 @@ pub fn slam(
         .collect();
 
     timer.start("matching");
-    let (icp, icp_fallbacks) = match_scans(&scans_robot, &odometry, config, progress);
+    let matched = match_scans(&scans_robot, &odometry, config, progress);
+    let (icp, icp_fallbacks) = (matched.poses, matched.fallbacks);
 
     timer.start("graph");
     let loop_closing = match config.loop_closure.enabled {
@@ -237,6 +238,12 @@ pub fn slam(
     report
         .extra
         .insert("max_range_readings".into(), max_range_readings.into());
+    if config.prediction.calibrate_odometry {
+        report.extra.insert(
+            "odometry_correction".into(),
+            serde_json::to_value(matched.odometry_correction).map_err(Error::msg)?,
+        );
+    }
     if let Some(l) = &loop_closing {
         report.extra.insert(
             "loop_closures".into(),
@@ -268,31 +275,59 @@ pub fn slam(
     })
 }
 
-/// Scan-to-map ICP seeded by the odometry increment; returns `T_world_robot` per scan and
-/// the number of fallbacks to the odometry increment.
+/// What the matching stage produced.
+pub struct MatchedScans {
+    /// `T_world_robot` per scan.
+    pub poses: Vec<Rigid2>,
+    /// Scans whose ICP result was implausible and kept the prediction.
+    pub fallbacks: usize,
+    /// The odometry correction learned by the end of the run.
+    pub odometry_correction: OdometryCorrection,
+}
+
+/// Scan-to-map ICP seeded by the (online-calibrated) odometry increment.
 pub fn match_scans(
     scans_robot: &[Vec<Point<2>>],
     odometry: &[Rigid2],
     config: &Config,
     progress: bool,
-) -> (Vec<Rigid2>, usize) {
+) -> MatchedScans {
     let mut matcher = ScanToMap::<2>::new(config.matching);
+    let mut calibration = OdometryCalibration::new(config.prediction);
     let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
     let mut fallbacks = 0;
+    // The last scan whose pose was measured (registered, or the first), the start of the
+    // interval the calibration learns from next.
+    let mut last_measured: Option<usize> = None;
     let bar = crate::outputs::progress::bar(scans_robot.len() as u64, "matching", progress);
     for (i, scan) in scans_robot.iter().enumerate() {
         let predicted = match i {
             0 => odometry[0],
-            _ => poses[i - 1].compose(&odometry[i - 1].between(&odometry[i])),
+            _ => poses[i - 1].compose(&calibration.correct(&odometry[i - 1].between(&odometry[i]))),
         };
         let registered = matcher.register(scan, &predicted);
         matcher.update_threshold(&predicted, &registered.pose);
         fallbacks += registered.fallback as usize;
+        if registered.fallback {
+            last_measured = None;
+        } else if registered.icp.is_some() || i == 0 {
+            if let Some(j) = last_measured {
+                calibration.observe(
+                    &odometry[j].between(&odometry[i]),
+                    &poses[j].between(&registered.pose),
+                );
+            }
+            last_measured = Some(i);
+        }
         poses.push(registered.pose);
         bar.inc(1);
     }
     bar.finish_and_clear();
-    (poses, fallbacks)
+    MatchedScans {
+        poses,
+        fallbacks,
+        odometry_correction: *calibration.correction(),
+    }
 }
 
 fn xy(poses: &[Rigid2]) -> Vec<[f64; 2]> {
