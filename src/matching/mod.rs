@@ -2,6 +2,7 @@
 //! the ICP warm-up clouds and KITTI.
 
 pub mod adaptive;
+pub mod grid;
 pub mod icp;
 pub mod kabsch;
 pub mod motion;

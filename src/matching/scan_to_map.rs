@@ -4,6 +4,7 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
+use crate::matching::grid::DenseGrid;
 use crate::matching::icp::{
     IcpParams, IcpResult, KdTarget, NearestNeighbours, TranslationPrior, align_with_prior,
 };
@@ -116,7 +117,7 @@ impl Default for ScanToMapParams {
             insert_voxel_fraction: 1.0,
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
-            neighbour_search: NeighbourSearch::KdTree,
+            neighbour_search: NeighbourSearch::DenseGrid,
             translation_prior_weight: 5.0,
             icp: IcpParams {
                 reuse_correspondences: true,
@@ -141,6 +142,8 @@ pub struct ScanToMap<const D: usize> {
     params: ScanToMapParams,
     map: VoxelMap<D>,
     target: Option<TwoTierTarget<D>>,
+    /// The map again, for [`NeighbourSearch::DenseGrid`] (empty otherwise).
+    grid: DenseGrid<D>,
     /// Points (world frame) of the keyframes added since the last full rebuild.
     recent_points: Vec<Point<D>>,
     keyframes_since_rebuild: usize,
@@ -160,6 +163,7 @@ impl<const D: usize> ScanToMap<D> {
             map: VoxelMap::new(params.map_voxel_m, params.max_points_per_voxel)
                 .with_min_point_spacing(params.map_min_point_spacing_m),
             target: None,
+            grid: DenseGrid::new(params.map_voxel_m, params.initial_threshold_m),
             recent_points: Vec::new(),
             keyframes_since_rebuild: 0,
             threshold: AdaptiveThreshold::new(
@@ -219,6 +223,11 @@ impl<const D: usize> ScanToMap<D> {
             }
             (NeighbourSearch::VoxelNeighbourhood, _) if !self.map.is_empty() => {
                 self.align_to_map(&source, &self.map, predicted)
+            }
+            (NeighbourSearch::DenseGrid, _) if !self.grid.is_empty() => {
+                // The grid answers within the gate only, exactly what ICP keeps.
+                self.grid.search_radius_m = self.threshold.threshold_m();
+                self.align_to_map(&source, &self.grid, predicted)
             }
             _ => first_scan,
         };
@@ -362,8 +371,12 @@ impl<const D: usize> ScanToMap<D> {
     /// go to the small tree of recent points.
     fn add_to_map(&mut self, insert_sensor: &[Point<D>], pose: &Rigid<D>) {
         let points_world = pose.transform_points(insert_sensor);
-        self.map.add_points(&points_world);
         self.last_keyframe = Some(*pose);
+        if self.params.neighbour_search == NeighbourSearch::DenseGrid {
+            self.add_to_grid(&points_world, pose);
+            return;
+        }
+        self.map.add_points(&points_world);
         if self.params.neighbour_search != NeighbourSearch::KdTree {
             self.map
                 .remove_far(&pose.translation, self.params.local_map_radius_m);
@@ -389,6 +402,28 @@ impl<const D: usize> ScanToMap<D> {
                     full: KdTarget::new(self.map.points()),
                     recent: None,
                 });
+            }
+        }
+    }
+
+    /// The dense-grid variant of [`ScanToMap::add_to_map`]: the points the voxel map keeps go
+    /// straight into the grid; pruning (and then a re-fill) only every
+    /// `full_rebuild_keyframes` keyframes, as it walks the whole map.
+    fn add_to_grid(&mut self, points_world: &[Point<D>], pose: &Rigid<D>) {
+        let mut kept = std::mem::take(&mut self.recent_points);
+        kept.clear();
+        self.map.add_points_into(points_world, Some(&mut kept));
+        self.grid.extend(&kept);
+        self.recent_points = kept;
+        self.keyframes_since_rebuild += 1;
+        if self.keyframes_since_rebuild >= self.params.full_rebuild_keyframes.max(1) {
+            self.keyframes_since_rebuild = 0;
+            if self
+                .map
+                .remove_far(&pose.translation, self.params.local_map_radius_m)
+            {
+                self.grid.clear();
+                self.grid.extend(&self.map.points());
             }
         }
     }

@@ -198,6 +198,15 @@ impl<const D: usize> VoxelMap<D> {
     /// Adds world-frame points; a voxel already full ignores further points, and so does one
     /// holding a point within `min_point_spacing_m`.
     pub fn add_points(&mut self, points_world: &[Point<D>]) {
+        self.add_points_into(points_world, None);
+    }
+
+    /// [`VoxelMap::add_points`], also appending the points actually kept to `kept`.
+    pub fn add_points_into(
+        &mut self,
+        points_world: &[Point<D>],
+        mut kept: Option<&mut Vec<Point<D>>>,
+    ) {
         let min_d2 = self.min_point_spacing_m * self.min_point_spacing_m;
         for p in points_world {
             let key = voxel_key(p, self.voxel_m);
@@ -210,12 +219,16 @@ impl<const D: usize> VoxelMap<D> {
             let crowded = min_d2 > 0.0 && cell.iter().any(|q| (q - p).norm_squared() < min_d2);
             if cell.len() < self.max_points_per_voxel && !crowded {
                 cell.push(*p);
+                if let Some(kept) = kept.as_deref_mut() {
+                    kept.push(*p);
+                }
             }
         }
     }
 
-    /// Drops voxels whose first point is farther than `max_distance_m` from `center`.
-    pub fn remove_far(&mut self, center: &Point<D>, max_distance_m: f64) {
+    /// Drops voxels whose first point is farther than `max_distance_m` from `center`; true when
+    /// any was dropped.
+    pub fn remove_far(&mut self, center: &Point<D>, max_distance_m: f64) -> bool {
         let max_d2 = max_distance_m * max_distance_m;
         let before = self.cells.len();
         self.cells
@@ -225,6 +238,7 @@ impl<const D: usize> VoxelMap<D> {
             self.index
                 .extend(self.cells.iter().enumerate().map(|(i, (key, _))| (*key, i)));
         }
+        self.cells.len() != before
     }
 
     /// The nearest map point to `query` among the 3^D voxels around the query's voxel, and the
@@ -279,6 +293,10 @@ pub enum NeighbourSearch {
     /// Nearest point in the 3^D voxels around the query (KISS-ICP): no rebuild, and nothing
     /// farther than about one voxel is matched.
     VoxelNeighbourhood,
+    /// Exact nearest neighbour within the gate in a dense grid of map-voxel cells
+    /// ([`crate::matching::grid::DenseGrid`]): points go in as they arrive, nothing is rebuilt.
+    /// 2D only in practice (the grid is dense over the map's bounding box).
+    DenseGrid,
 }
 
 #[cfg(test)]

@@ -31,6 +31,12 @@ pub struct LoopClosureConfig {
     pub voxel_m: f64,
     /// Coarse ICP gate (m), then the fine one.
     pub coarse_gate_m: f64,
+    /// The candidate's side too is a submap: keyframes `to ± source_half_width` (0 = its scan
+    /// alone). More of the place seen from the second pass overlaps the first pass's submap.
+    pub source_half_width: usize,
+    /// Most iterations of the coarse ICP: from a metre off, point-to-point ICP can need 60–90
+    /// to slide into place (ACES's last return to its first corridor).
+    pub coarse_max_iterations: usize,
     /// Fine ICP gate (m); the acceptance tests use it.
     pub fine_gate_m: f64,
     /// Accept only when at least this fraction of the scan lies within the fine gate ...
@@ -88,6 +94,8 @@ impl Default for LoopClosureConfig {
             submap_half_width: 4,
             voxel_m: 0.05,
             coarse_gate_m: 1.0,
+            coarse_max_iterations: 30,
+            source_half_width: 1,
             fine_gate_m: 0.15,
             min_inlier_fraction: 0.6,
             max_inlier_rmse_m: 0.06,
@@ -161,13 +169,23 @@ pub fn verify_candidate(
     if target.len() < 10 {
         return None;
     }
-    let source = voxel_downsample(&scans_robot[keyframe_scans[to]], config.voxel_m);
+    let source = match config.source_half_width {
+        0 => voxel_downsample(&scans_robot[keyframe_scans[to]], config.voxel_m),
+        half_width => submap_points(
+            scans_robot,
+            keyframe_scans,
+            keyframe_poses,
+            to,
+            half_width,
+            config.voxel_m,
+        ),
+    };
     if source.len() < 10 {
         return None;
     }
     let prior = keyframe_poses[from].between(&keyframe_poses[to]);
     let coarse = IcpParams {
-        max_iterations: 30,
+        max_iterations: config.coarse_max_iterations,
         max_correspondence_m: config.coarse_gate_m,
         kernel: RobustKernel::GemanMcClure,
         ..IcpParams::default()
@@ -200,8 +218,27 @@ pub fn submap_around(
     center: usize,
     config: &LoopClosureConfig,
 ) -> KdTarget<2> {
-    let lo = center.saturating_sub(config.submap_half_width);
-    let hi = (center + config.submap_half_width).min(keyframe_scans.len() - 1);
+    KdTarget::new(submap_points(
+        scans_robot,
+        keyframe_scans,
+        keyframe_poses,
+        center,
+        config.submap_half_width,
+        config.voxel_m,
+    ))
+}
+
+/// The scans of keyframes `center ± half_width` in keyframe `center`'s frame, downsampled.
+fn submap_points(
+    scans_robot: &[Vec<Point<2>>],
+    keyframe_scans: &[usize],
+    keyframe_poses: &[Rigid2],
+    center: usize,
+    half_width: usize,
+    voxel_m: f64,
+) -> Vec<Point<2>> {
+    let lo = center.saturating_sub(half_width);
+    let hi = (center + half_width).min(keyframe_scans.len() - 1);
     let t_center_world = keyframe_poses[center].inverse();
     let mut points = Vec::new();
     for k in lo..=hi {
@@ -212,7 +249,7 @@ pub fn submap_around(
                 .map(|p| t_center_k.transform_point(p)),
         );
     }
-    KdTarget::new(voxel_downsample(&points, config.voxel_m))
+    voxel_downsample(&points, voxel_m)
 }
 
 /// Poses of every scan from optimised keyframe poses: each scan keeps its ICP offset to the

@@ -194,34 +194,40 @@ pub fn slam(
         })
         .collect();
 
-    timer.start("matching");
-    let matched = match_scans(&scans_robot, &odometry, config, progress);
-    let (icp, icp_fallbacks) = (matched.poses, matched.fallbacks);
-
-    timer.start("graph");
-    let loop_closing = match config.loop_closure.enabled {
-        true => Some(close_loops(
-            &scans_robot,
-            &icp,
-            &odometry,
-            &config.loop_closure,
-        )?),
-        false => None,
-    };
-
-    timer.start("maps");
     let sensor_robot = data.t_robot_lidar.translation;
     let map_of = |poses: &[Rigid2]| build_map(&scans_robot, poses, sensor_robot, &config.mapping);
-    // Two cores: odometry (and optimised) maps on a second thread, the ICP map here.
-    let (map_odometry, map_optimized, map_icp) = std::thread::scope(|s| {
-        let other = s.spawn(|| {
-            let optimized = loop_closing.as_ref().map(|l| map_of(&l.optimized));
-            (map_of(&odometry), optimized)
-        });
-        let icp_map = map_of(&icp);
-        let (odo, optimized) = other.join().expect("map thread panicked");
-        (odo, optimized, icp_map)
-    });
+    // Two cores: the odometry map needs nothing from the later stages, so it is built on a
+    // second thread while ICP (single-threaded) runs; then the ICP and optimised maps share
+    // both cores.
+    let (matched, loop_closing, map_odometry, map_optimized, map_icp) =
+        std::thread::scope(|s| -> Result<_> {
+            let odometry_map = s.spawn(|| map_of(&odometry));
+            timer.start("matching");
+            let matched = match_scans(&scans_robot, &odometry, config, progress);
+            timer.start("graph");
+            let loop_closing = match config.loop_closure.enabled {
+                true => Some(close_loops(
+                    &scans_robot,
+                    &matched.poses,
+                    &odometry,
+                    &config.loop_closure,
+                )?),
+                false => None,
+            };
+            timer.start("maps");
+            let (map_icp, map_optimized) = std::thread::scope(|s2| {
+                let optimized = s2.spawn(|| loop_closing.as_ref().map(|l| map_of(&l.optimized)));
+                let icp = map_of(&matched.poses);
+                (icp, optimized.join().expect("map thread panicked"))
+            });
+            let map_odometry = odometry_map.join().expect("map thread panicked");
+            Ok((matched, loop_closing, map_odometry, map_optimized, map_icp))
+        })?;
+    let MatchedScans {
+        poses: icp,
+        fallbacks: icp_fallbacks,
+        odometry_correction,
+    } = matched;
     timer.stop();
 
     let mut report = RunReport {
@@ -241,7 +247,7 @@ pub fn slam(
     if config.prediction.calibrate_odometry {
         report.extra.insert(
             "odometry_correction".into(),
-            serde_json::to_value(matched.odometry_correction).map_err(Error::msg)?,
+            serde_json::to_value(odometry_correction).map_err(Error::msg)?,
         );
     }
     if let Some(l) = &loop_closing {
