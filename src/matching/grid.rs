@@ -119,6 +119,12 @@ impl<const D: usize> DenseGrid<D> {
     /// The nearest point, its squared distance and a lower bound on the squared distance of
     /// every other point (the exact second-nearest one when it is within the search radius), m².
     pub fn nearest_two(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
+        self.search(query, true)
+    }
+
+    /// The ring search; without `want_second` it stops as soon as the nearest point is certain
+    /// (the returned margin is then only a bound up to the nearest distance).
+    fn search(&self, query: &Point<D>, want_second: bool) -> Option<(&Point<D>, f64, f64)> {
         if self.points.is_empty() {
             return None;
         }
@@ -131,7 +137,8 @@ impl<const D: usize> DenseGrid<D> {
             // point in it is closer than the query's distance to that block's border.
             let bound = self.distance_to_block_border(query, &center, ring - 1);
             let bound2 = bound * bound;
-            if bound2 > radius2 || bound2 >= second_d2 {
+            let settled_d2 = if want_second { second_d2 } else { best_d2 };
+            if bound2 > radius2 || bound2 >= settled_d2 {
                 second_d2 = second_d2.min(bound2);
                 break;
             }
@@ -213,7 +220,7 @@ fn for_each_ring_cell<const D: usize>(ring: i64, mut f: impl FnMut(&[i64; D])) {
 
 impl<const D: usize> NearestNeighbours<D> for DenseGrid<D> {
     fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
-        self.nearest_two(query).map(|(p, d2, _)| (p, d2))
+        self.search(query, false).map(|(p, d2, _)| (p, d2))
     }
 
     fn nearest_with_margin(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {

@@ -34,6 +34,8 @@ pub struct LoopClosureConfig {
     /// The candidate's side too is a submap: keyframes `to ± source_half_width` (0 = its scan
     /// alone). More of the place seen from the second pass overlaps the first pass's submap.
     pub source_half_width: usize,
+    /// The coarse ICP uses every this-many-th source point (1 = all).
+    pub coarse_source_stride: usize,
     /// Most iterations of the coarse ICP: from a metre off, point-to-point ICP can need 60–90
     /// to slide into place (ACES's last return to its first corridor).
     pub coarse_max_iterations: usize,
@@ -96,6 +98,7 @@ impl Default for LoopClosureConfig {
             coarse_gate_m: 1.0,
             coarse_max_iterations: 30,
             source_half_width: 1,
+            coarse_source_stride: 3,
             fine_gate_m: 0.15,
             min_inlier_fraction: 0.6,
             max_inlier_rmse_m: 0.06,
@@ -194,7 +197,11 @@ pub fn verify_candidate(
         max_correspondence_m: config.fine_gate_m,
         ..coarse
     };
-    let r1 = align(&source, target, &prior, &coarse);
+    // The coarse slide on a fraction of the points (it is most of the verification time);
+    // the fine stage and the acceptance tests use them all.
+    let stride = config.coarse_source_stride.max(1);
+    let coarse_source: Vec<Point<2>> = source.iter().step_by(stride).copied().collect();
+    let r1 = align(&coarse_source, target, &prior, &coarse);
     let r2 = align(&source, target, &r1.transform, &fine);
     let deviation = prior.between(&r2.transform);
     let accepted = r2.inlier_fraction >= config.min_inlier_fraction

@@ -5,6 +5,7 @@ use crate::config::Config;
 use crate::dataset::{self, Dataset2d, DatasetFormat};
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
+use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::atomic::OutputDir;
@@ -196,14 +197,26 @@ pub fn slam(
 
     let sensor_robot = data.t_robot_lidar.translation;
     let map_of = |poses: &[Rigid2]| build_map(&scans_robot, poses, sensor_robot, &config.mapping);
-    // Two cores: the odometry map needs nothing from the later stages, so it is built on a
-    // second thread while ICP (single-threaded) runs; then the ICP and optimised maps share
-    // both cores.
+    // Two cores, while ICP (single-threaded) runs: the second builds the odometry map, which
+    // needs nothing from the later stages, then the ICP map from each pose as it is chosen.
+    // Scans are integrated in the same order as `build_map` would, so the maps are the same.
     let (matched, loop_closing, map_odometry, map_optimized, map_icp) =
         std::thread::scope(|s| -> Result<_> {
-            let odometry_map = s.spawn(|| map_of(&odometry));
+            let (pose_tx, pose_rx) = std::sync::mpsc::channel::<(usize, Rigid2)>();
+            let side_maps = s.spawn(|| {
+                let map_odometry = map_of(&odometry);
+                let mut icp_map = MapBuilder::new(sensor_robot, &config.mapping);
+                for (i, pose) in pose_rx {
+                    icp_map.add_scan(&scans_robot[i], &pose);
+                }
+                (map_odometry, icp_map.into_grid())
+            });
             timer.start("matching");
-            let matched = match_scans(&scans_robot, &odometry, config, progress);
+            let matched = match_scans(&scans_robot, &odometry, config, progress, |i, pose| {
+                // A closed receiver only means the map thread died; its join reports that.
+                pose_tx.send((i, *pose)).ok();
+            });
+            drop(pose_tx);
             timer.start("graph");
             let loop_closing = match config.loop_closure.enabled {
                 true => Some(close_loops(
@@ -215,12 +228,8 @@ pub fn slam(
                 false => None,
             };
             timer.start("maps");
-            let (map_icp, map_optimized) = std::thread::scope(|s2| {
-                let optimized = s2.spawn(|| loop_closing.as_ref().map(|l| map_of(&l.optimized)));
-                let icp = map_of(&matched.poses);
-                (icp, optimized.join().expect("map thread panicked"))
-            });
-            let map_odometry = odometry_map.join().expect("map thread panicked");
+            let map_optimized = loop_closing.as_ref().map(|l| map_of(&l.optimized));
+            let (map_odometry, map_icp) = side_maps.join().expect("map thread panicked");
             Ok((matched, loop_closing, map_odometry, map_optimized, map_icp))
         })?;
     let MatchedScans {
@@ -292,11 +301,13 @@ pub struct MatchedScans {
 }
 
 /// Scan-to-map ICP seeded by the (online-calibrated) odometry increment.
+/// `on_pose(i, T_world_robot)` is called for each scan as soon as its pose is chosen.
 pub fn match_scans(
     scans_robot: &[Vec<Point<2>>],
     odometry: &[Rigid2],
     config: &Config,
     progress: bool,
+    mut on_pose: impl FnMut(usize, &Rigid2),
 ) -> MatchedScans {
     let mut matcher = ScanToMap::<2>::new(config.matching);
     let mut calibration = OdometryCalibration::new(config.prediction);
@@ -325,6 +336,7 @@ pub fn match_scans(
             }
             last_measured = Some(i);
         }
+        on_pose(i, &registered.pose);
         poses.push(registered.pose);
         bar.inc(1);
     }
