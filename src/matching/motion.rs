@@ -1,4 +1,4 @@
-//! Constant-velocity motion prediction, generic over the dimension: the next pose is the last
+//! Motion prediction. Constant velocity, generic over the dimension: the next pose is the last
 //! pose moved once more by the last frame-to-frame motion (KISS-ICP's `last_pose · last_delta`).
 //! Used where no odometry is available (KITTI); the 2D robot predicts from its encoders instead,
 //! through an [`OdometryCalibration`] learned online from the registered poses.
@@ -50,7 +50,7 @@ pub struct PredictionConfig {
     /// Correct the odometry increments that seed ICP with a calibration learned online from
     /// the registered poses: yaw += a·Δyaw + b·Δforward, forward distance ×= 1 + c. Point-to-
     /// point ICP keeps a few per cent of its seed's error, so a systematic odometry error (Intel's
-    /// turns ~3°/m while driving straight) would otherwise become a systematic heading drift.
+    /// odometry curves ~3°/m while driving straight) would otherwise become a heading drift.
     pub calibrate_odometry: bool,
     /// Also learn the forward-distance scale c (off: c = 0). On ACES the reference relations
     /// keep the odometry's distances, and ICP's distances along corridors are the weaker ones.
