@@ -234,7 +234,15 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
                     &line_strips([strip], *colour),
                 )?;
             }
-            log_closures(rec, &world, attempts, best, i)?;
+            log_closures(
+                rec,
+                &world,
+                attempts
+                    .iter()
+                    .map(|a| (a.older_scan, a.newer_scan, a.accepted)),
+                i,
+                |k| best.get(k).map(|p| xyz2(&p.translation)),
+            )?;
             // Nothing to show before the first integrated scan.
             if map.grid().width > 0 {
                 rec.log(
@@ -264,16 +272,20 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
     Ok(())
 }
 
-/// Loop-closure attempts whose newer scan is at or before scan `upto`, as segments between the
-/// two scans' poses on `poses`; accepted and rejected ones as two entities.
-fn log_closures(
+/// Loop-closure attempts `(older, newer, accepted)` whose newer pose is at or before `upto`, as
+/// segments between the two poses' positions (`position`, None = no such pose); accepted and
+/// rejected ones as two entities. Nothing is logged when there are no attempts.
+fn log_closures<I>(
     rec: &Recording,
     world: &str,
-    attempts: &[crate::pipeline::loop_closing::ClosureAttempt],
-    poses: &[Rigid2],
+    attempts: I,
     upto: usize,
-) -> Result<()> {
-    if attempts.is_empty() {
+    position: impl Fn(usize) -> Option<[f32; 3]>,
+) -> Result<()>
+where
+    I: Iterator<Item = (usize, usize, bool)> + Clone,
+{
+    if attempts.clone().next().is_none() {
         return Ok(());
     }
     for (accepted, name, colour) in [
@@ -281,15 +293,9 @@ fn log_closures(
         (false, "rejected", COLOUR_REJECTED),
     ] {
         let segments: Vec<[[f32; 3]; 2]> = attempts
-            .iter()
-            .filter(|a| a.accepted == accepted && a.newer_scan <= upto)
-            .filter(|a| a.older_scan < poses.len() && a.newer_scan < poses.len())
-            .map(|a| {
-                [
-                    xyz2(&poses[a.older_scan].translation),
-                    xyz2(&poses[a.newer_scan].translation),
-                ]
-            })
+            .clone()
+            .filter(|&(_, newer, a)| a == accepted && newer <= upto)
+            .filter_map(|(older, newer, _)| Some([position(older)?, position(newer)?]))
             .collect();
         rec.log(
             &format!("{world}/loop_closures/{name}"),
@@ -447,28 +453,13 @@ pub fn record_kitti_run(
                         &line_strips([strip], COLOUR_GROUND_TRUTH),
                     )?;
                 }
-                if !pairs.is_empty() {
-                    for (accepted, name, colour) in [
-                        (true, "accepted", COLOUR_ACCEPTED),
-                        (false, "rejected", COLOUR_REJECTED),
-                    ] {
-                        let segments: Vec<[[f32; 3]; 2]> = pairs
-                            .iter()
-                            .filter(|p| p.accepted == accepted && p.newer <= i)
-                            .filter(|p| p.older < n && p.newer < n)
-                            .map(|p| {
-                                [
-                                    xyz3(&run.poses_velo[p.older].translation),
-                                    xyz3(&run.poses_velo[p.newer].translation),
-                                ]
-                            })
-                            .collect();
-                        rec.log(
-                            &format!("world/loop_closures/{name}"),
-                            &line_strips(segments, colour),
-                        )?;
-                    }
-                }
+                log_closures(
+                    rec,
+                    "world",
+                    pairs.iter().map(|p| (p.older, p.newer, p.accepted)),
+                    i,
+                    |k| (k < n).then(|| xyz3(&run.poses_velo[k].translation)),
+                )?;
             }
         }
         if !run.map_points.is_empty() {
