@@ -101,6 +101,15 @@ pub struct VariableNumbering {
     pub n_vars: usize,
 }
 
+/// The inverse of a permutation given as `order[new] = old`: `position[old] = new`.
+pub(crate) fn inverse_permutation(order: &[usize]) -> Vec<usize> {
+    let mut position = vec![0; order.len()];
+    for (new, &old) in order.iter().enumerate() {
+        position[old] = new;
+    }
+    position
+}
+
 /// The block variables of a pose graph, numbered for `kind`: every pose except the sorted
 /// `anchors` is a variable, numbered in [`LinearSolverKind::block_order`]. `edges` are pose
 /// index pairs; edges touching an anchor are left out of the variable pairs.
@@ -125,10 +134,7 @@ pub fn number_variables(
             .collect()
     };
     let order = kind.block_order(n_vars, &pairs_of(&var_of_pose))?;
-    let mut renumber = vec![0; n_vars];
-    for (new, &old) in order.iter().enumerate() {
-        renumber[old] = new;
-    }
+    let renumber = inverse_permutation(&order);
     for v in var_of_pose.iter_mut().flatten() {
         *v = renumber[*v];
     }

@@ -39,10 +39,7 @@ const DENSE_PANEL_WIDTH: usize = 64;
 /// then a postorder of the elimination tree of the reordered graph.
 pub fn postordered_amd(n_blocks: usize, pairs: &[(usize, usize)]) -> Result<Vec<usize>> {
     let amd = crate::graph::linear::block_amd_order(n_blocks, pairs)?;
-    let mut position = vec![0; n_blocks];
-    for (new, &old) in amd.iter().enumerate() {
-        position[old] = new;
-    }
+    let position = crate::graph::linear::inverse_permutation(&amd);
     let renumbered: Vec<(usize, usize)> = pairs
         .iter()
         .map(|&(a, b)| (position[a], position[b]))
@@ -785,10 +782,7 @@ mod tests {
     /// Dense SPD reference: a random-ish sparse block matrix, solved both ways.
     fn check(b: usize, n_blocks: usize, pairs: &[(usize, usize)]) {
         let order = postordered_amd(n_blocks, pairs).unwrap();
-        let mut position = vec![0; n_blocks];
-        for (new, &old) in order.iter().enumerate() {
-            position[old] = new;
-        }
+        let position = crate::graph::linear::inverse_permutation(&order);
         let pairs: Vec<(usize, usize)> = pairs
             .iter()
             .map(|&(a, c)| (position[a], position[c]))
