@@ -7,6 +7,7 @@
 
 use crate::geometry::Point;
 use crate::matching::icp::NearestNeighbours;
+use crate::matching::voxel::voxel_key;
 
 /// No point / end of a cell's list.
 const NONE: u32 = u32::MAX;
@@ -76,8 +77,10 @@ impl<const D: usize> DenseGrid<D> {
         }
     }
 
+    /// The cell of `p`: the voxel key, so a grid of map-voxel cells files a point where the
+    /// voxel map does.
     fn key_of(&self, p: &Point<D>) -> [i64; D] {
-        std::array::from_fn(|i| (p[i] / self.cell_m).floor() as i64)
+        voxel_key(p, self.cell_m)
     }
 
     fn contains_key(&self, key: &[i64; D]) -> bool {

@@ -410,11 +410,9 @@ impl<const D: usize> ScanToMap<D> {
     /// straight into the grid; pruning (and then a re-fill) only every
     /// `full_rebuild_keyframes` keyframes, as it walks the whole map.
     fn add_to_grid(&mut self, points_world: &[Point<D>], pose: &Rigid<D>) {
-        let mut kept = std::mem::take(&mut self.recent_points);
-        kept.clear();
+        let mut kept = Vec::with_capacity(points_world.len());
         self.map.add_points_into(points_world, Some(&mut kept));
         self.grid.extend(&kept);
-        self.recent_points = kept;
         self.keyframes_since_rebuild += 1;
         if self.keyframes_since_rebuild >= self.params.full_rebuild_keyframes.max(1) {
             self.keyframes_since_rebuild = 0;

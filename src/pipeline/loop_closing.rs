@@ -36,8 +36,9 @@ pub struct LoopClosureConfig {
     pub source_half_width: usize,
     /// The coarse ICP uses every this-many-th source point (1 = all).
     pub coarse_source_stride: usize,
-    /// Most iterations of the coarse ICP: from a metre off, point-to-point ICP can need 60–90
-    /// to slide into place (ACES's last return to its first corridor).
+    /// Most iterations of the coarse ICP. From a metre off, point-to-point ICP can need 60–90
+    /// to slide into place, but allowing 100 also let wrong corridor slides pass (measured:
+    /// ACES optimised 0.050 m instead of 0.045, Intel worse), so a slow slide is rejected.
     pub coarse_max_iterations: usize,
     /// Fine ICP gate (m); the acceptance tests use it.
     pub fine_gate_m: f64,
@@ -371,6 +372,8 @@ pub fn close_loops(
             graph.add_edge(edge);
         }
     }
+    // Every edge from here on is a loop closure.
+    let first_closure_edge = graph.edges.len();
     let closure_information = information(config.closure_sigma_m, config.closure_sigma_rad);
     let kernel = Kernel::Cauchy {
         scale: config.closure_kernel_width,
@@ -425,12 +428,13 @@ pub fn close_loops(
         }
         let t0 = Instant::now();
         if config.closure_kernel_widening > 1.0 {
-            set_closure_kernels(
-                &mut graph,
-                config.closure_kernel_width * config.closure_kernel_widening,
-            );
+            let wide = config.closure_kernel_width * config.closure_kernel_widening;
+            set_cauchy_width(&mut graph.edges[first_closure_edge..], wide);
             optimize(&mut graph, &config.optimizer)?;
-            set_closure_kernels(&mut graph, config.closure_kernel_width);
+            set_cauchy_width(
+                &mut graph.edges[first_closure_edge..],
+                config.closure_kernel_width,
+            );
         }
         optimize(&mut graph, &config.optimizer)?;
         report.optimization_seconds += t0.elapsed().as_secs_f64();
@@ -455,9 +459,9 @@ pub fn close_loops(
     })
 }
 
-/// Sets the Cauchy width of every closure edge (the edges between non-consecutive poses).
-fn set_closure_kernels(graph: &mut PoseGraph<Se2>, width: f64) {
-    for edge in graph.edges.iter_mut().filter(|e| e.to != e.from + 1) {
+/// Gives every edge in `edges` a Cauchy kernel of this width.
+fn set_cauchy_width(edges: &mut [Edge<Se2>], width: f64) {
+    for edge in edges {
         edge.kernel = Some(Kernel::Cauchy { scale: width });
     }
 }
