@@ -3,6 +3,7 @@
 
 pub mod atomic;
 pub mod mapfiles;
+pub mod out_dir;
 pub mod plot;
 pub mod ply;
 pub mod progress;

@@ -12,7 +12,8 @@ use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid3};
 use crate::matching::icp::{IcpParams, KdTarget, RobustKernel, align};
 use crate::matching::voxel::voxel_downsample;
-use crate::outputs::atomic::{OutputDir, write_with};
+use crate::outputs::atomic::write_with;
+use crate::outputs::out_dir::{OutputDir, check_target};
 use nalgebra::{Rotation3, Vector3};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -214,11 +215,15 @@ pub fn run_icp(args: &IcpArgs) -> Result<()> {
     if args.yaw_grid == 0 {
         return Err(Error::msg("--yaw-grid must be at least 1"));
     }
+    let inputs = [args.model.as_path(), args.cloud.as_path()];
+    if let Some(dir) = &args.out {
+        check_target(dir, &inputs)?;
+    }
     let model = read_cloud(&args.model)?;
     let cloud = read_cloud(&args.cloud)?;
     let warmup = align_model_to_cloud(&model, &cloud, args.yaw_grid, &WarmupParams::default());
     if let Some(dir) = &args.out {
-        let out = OutputDir::create(dir)?;
+        let out = OutputDir::create(dir, &inputs)?;
         let aligned = warmup.t_cloud_model.transform_points(&model);
         write_views_png(&out.file("icp_views.png"), &aligned, &cloud)?;
         out.commit()?;

@@ -26,7 +26,8 @@ use crate::matching::{
     ConstantVelocity, IcpParams, KdTarget, NeighbourSearch, RobustKernel, ScanToMap,
     ScanToMapParams, VoxelDownsampler, VoxelFilter, align,
 };
-use crate::outputs::atomic::{OutputDir, write_json};
+use crate::outputs::atomic::write_json;
+use crate::outputs::out_dir::{OutputDir, check_target};
 use crate::outputs::ply::write_ply_binary;
 use crate::outputs::tum::{StampedPose, write_tum};
 use serde::{Deserialize, Serialize};
@@ -743,7 +744,7 @@ pub fn write_outputs(
     config: &KittiConfig,
     out: &Path,
 ) -> Result<PathBuf> {
-    let dir = OutputDir::create(out)?;
+    let dir = OutputDir::create(out, &[seq_dir])?;
     let output_poses = run.output_poses();
     kitti::write_poses(&dir.file("poses.txt"), &output_poses)?;
     let stamped: Vec<StampedPose> = run
@@ -850,6 +851,12 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
         return Err(Error::msg(
             "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
         ));
+    }
+    if let Some(out) = &args.out {
+        let mut inputs = vec![args.seq_dir.as_path()];
+        inputs.extend(args.gt.as_deref());
+        inputs.extend(args.calib.as_deref());
+        check_target(out, &inputs)?;
     }
     let mut config = load_config(args.config.as_deref())?;
     if args.no_vertical_correction {

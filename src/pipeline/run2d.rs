@@ -8,7 +8,7 @@ use crate::geometry::{Point, Rigid2};
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
-use crate::outputs::atomic::OutputDir;
+use crate::outputs::out_dir::OutputDir;
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 use crate::outputs::{mapfiles, plot, tum};
 use crate::pipeline::loop_closing::{LoopClosing, close_loops};
@@ -96,13 +96,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
             "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
         ));
     }
+    crate::outputs::out_dir::check_target(&args.out, &[&args.input])?;
     let config = Config::load(args.config.as_deref())?;
     let format = match args.format {
         Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
         Some(FormatArg::Carmen) => DatasetFormat::Carmen,
         None => dataset::detect_format(&args.input)?,
     };
-    let out = OutputDir::create(&args.out)?;
+    let out = OutputDir::create(&args.out, &[&args.input])?;
     // Finished runs kept for the recording (only with --rerun).
     let mut recorded: Vec<SlamRun> = Vec::new();
     match format {

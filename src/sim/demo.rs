@@ -17,7 +17,7 @@ use crate::error::{Error, Result, WithPath};
 use crate::eval::{ate, map::CellMap};
 use crate::geometry::Rigid2;
 use crate::maps::texture::GridGeometry;
-use crate::outputs::atomic::OutputDir;
+use crate::outputs::out_dir::OutputDir;
 use crate::outputs::report::StageTimer;
 use crate::outputs::tum::{StampedPose, read_tum};
 use crate::sim::{self, SimConfig, groundtruth};
@@ -26,7 +26,7 @@ use std::path::PathBuf;
 /// `gridslam demo`.
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
-    /// Output folder (replaced if it is an earlier demo).
+    /// Output folder (replaced only if it is an earlier gridslam output).
     #[arg(long, default_value = "outputs/demo")]
     pub out: PathBuf,
     /// Print one JSON object: ate_odometry_m, ate_icp_m, ate_optimized_m, iou_occupied,
@@ -62,22 +62,7 @@ fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
 /// Runs `gridslam demo`.
 pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let started = std::time::Instant::now();
-    if args.out.exists()
-        && std::fs::read_dir(&args.out)
-            .with_path(&args.out)?
-            .next()
-            .is_some()
-        && !args
-            .out
-            .join("dataset/groundtruth/trajectory.tum")
-            .is_file()
-    {
-        return Err(Error::file(
-            &args.out,
-            "exists and is not an earlier demo; refusing to replace it",
-        ));
-    }
-    let out = OutputDir::create(&args.out)?;
+    let out = OutputDir::create(&args.out, &[])?;
     let sim_config = SimConfig::default();
     let simulation = sim::simulate(&sim_config)?;
     let dataset_dir = out.file("dataset");

@@ -41,7 +41,7 @@ use crate::dataset::ece276a::{Ece276aRecording, Kinect};
 use crate::dataset::ece276a::{disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result, WithPath};
 use crate::maps::texture::{KINECT_HEIGHT, KINECT_WIDTH, KinectCalibration};
-use crate::outputs::atomic::OutputDir;
+use crate::outputs::out_dir::OutputDir;
 use motion::{MotionConfig, Trajectory};
 use rng::Rng;
 use sensors::{EncoderConfig, HokuyoConfig, ImuConfig};
@@ -261,22 +261,10 @@ pub struct SimSummary {
 }
 
 /// Writes the dataset and ground truth into `out_dir` (built under a temporary name and moved
-/// into place when complete). An existing `out_dir` is replaced only if it is empty or an
-/// earlier simulation (has `groundtruth/trajectory.tum`).
+/// into place when complete). An existing `out_dir` is replaced only if it is an earlier
+/// gridslam output (see [`crate::outputs::out_dir`]).
 pub fn write_simulation(out_dir: &Path, sim: &Simulation) -> Result<SimSummary> {
-    if out_dir.exists() {
-        let empty = std::fs::read_dir(out_dir)
-            .with_path(out_dir)?
-            .next()
-            .is_none();
-        if !empty && !out_dir.join("groundtruth/trajectory.tum").is_file() {
-            return Err(Error::file(
-                out_dir,
-                "exists and is not an earlier simulation; refusing to replace it",
-            ));
-        }
-    }
-    let out = OutputDir::create(out_dir)?;
+    let out = OutputDir::create(out_dir, &[])?;
     let root = out.path();
     for sub in ["data", "groundtruth"] {
         std::fs::create_dir_all(root.join(sub)).with_path(root.join(sub))?;
@@ -482,6 +470,7 @@ pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
     let started = std::time::Instant::now();
+    crate::outputs::out_dir::check_target(&args.out, &[])?;
     let config = config_from_args(args)?;
     let sim = simulate(&config)?;
     let summary = write_simulation(&args.out, &sim)?;
