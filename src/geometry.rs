@@ -4,7 +4,7 @@
 //! Naming convention used across the crate: `T_a_b` maps coordinates in frame `b` into frame `a`
 //! (`p_a = T_a_b * p_b`), so `T_world_robot * T_robot_lidar = T_world_lidar`.
 
-use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// A point (or vector) in D dimensions, metres.
 pub type Point<const D: usize> = SVector<f64, D>;
@@ -84,7 +84,7 @@ impl<const D: usize> Rigid<D> {
     /// Re-orthonormalises R (after many compositions) by projecting onto SO(D) with an SVD.
     pub fn renormalized(&self) -> Self {
         Self {
-            rotation: crate::matching::kabsch::project_to_rotation(&self.rotation),
+            rotation: project_to_rotation(&self.rotation),
             translation: self.translation,
         }
     }
@@ -216,6 +216,24 @@ impl Rigid3 {
         let yaw = self.rotation[(1, 0)].atan2(self.rotation[(0, 0)]);
         Rigid2::from_xy_yaw(self.translation.x, self.translation.y, yaw)
     }
+}
+
+/// The rotation closest (Frobenius) to `m`, with det = +1.
+///
+/// A D×D SVD is done on a dynamic matrix: it costs one tiny allocation per call (once per ICP
+/// iteration, never per point) and keeps this function free of nalgebra's dimension bounds.
+pub fn project_to_rotation<const D: usize>(m: &SMatrix<f64, D, D>) -> SMatrix<f64, D, D> {
+    let svd = DMatrix::from_column_slice(D, D, m.as_slice()).svd(true, true);
+    let (Some(mut u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return SMatrix::identity();
+    };
+    if (&u * &v_t).determinant() < 0.0 {
+        // Reflection: flip the axis of the smallest singular value (nalgebra sorts them
+        // in descending order, so it is the last column).
+        let mut last = u.column_mut(D - 1);
+        last.neg_mut();
+    }
+    SMatrix::<f64, D, D>::from_column_slice((&u * &v_t).as_slice())
 }
 
 #[cfg(test)]

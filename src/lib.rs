@@ -4,6 +4,7 @@
 //! `dataset → odometry → matching → graph → maps → outputs`, with `eval` scoring the results,
 //! `sim` writing synthetic datasets, and `pipeline` wiring the stages for each CLI command.
 
+pub mod base;
 pub mod config;
 pub mod dataset;
 pub mod error;

@@ -3,10 +3,10 @@
 
 mod common;
 
+use gridslam::base::tum::{StampedPose, read_tum, write_tum};
 use gridslam::eval::relations::Relation;
 use gridslam::eval::{ate, relations};
 use gridslam::geometry::{Rigid2, Rigid3, wrap_angle};
-use gridslam::outputs::tum::{StampedPose, read_tum, write_tum};
 use nalgebra::{Rotation3, Vector3};
 use std::path::Path;
 use std::process::Command;

@@ -156,7 +156,7 @@ fn cli_writes_all_outputs_deterministically() {
     assert!((report.rpe_trans_mean_m - json["rpe_trans_mean_m"].as_f64().unwrap()).abs() < 0.02);
 
     // TUM: 6 lines with times from times.txt.
-    let tum = gridslam::outputs::tum::read_tum(&out_a.join("trajectory.tum")).unwrap();
+    let tum = gridslam::base::tum::read_tum(&out_a.join("trajectory.tum")).unwrap();
     assert_eq!(tum.len(), 6);
     assert!((tum[1].time_s - tum[0].time_s - 0.1036).abs() < 0.002);
 

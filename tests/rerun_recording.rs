@@ -4,7 +4,7 @@
 
 mod common;
 
-use gridslam::outputs::tum::read_tum;
+use gridslam::base::tum::read_tum;
 use gridslam::sim::{self, SimConfig};
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};

@@ -3,8 +3,8 @@
 
 mod common;
 
+use gridslam::base::tum::read_tum;
 use gridslam::eval::relations::{RelationsReport, evaluate, read_relations};
-use gridslam::outputs::tum::read_tum;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -62,7 +62,7 @@ fn round_trip_through_the_course_reader() {
     ] {
         assert!(root.join("groundtruth").join(name).is_file(), "{name}");
     }
-    let gt = gridslam::outputs::tum::read_tum(&root.join("groundtruth/trajectory.tum")).unwrap();
+    let gt = gridslam::base::tum::read_tum(&root.join("groundtruth/trajectory.tum")).unwrap();
     assert_eq!(gt.len(), back.hokuyo.as_ref().unwrap().time_stamps.len());
 }
 

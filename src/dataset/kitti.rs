@@ -255,7 +255,7 @@ pub fn format_poses(poses: &[Rigid3]) -> String {
 
 /// Writes poses in KITTI format, atomically.
 pub fn write_poses(path: &Path, poses: &[Rigid3]) -> Result<()> {
-    crate::outputs::atomic::write_file(path, format_poses(poses).as_bytes())
+    crate::base::atomic::write_file(path, format_poses(poses).as_bytes())
 }
 
 /// Reads `Tr` (Velodyne → cam0, i.e. `T_cam0_velo`) from a KITTI `calib.txt`. The rotation is

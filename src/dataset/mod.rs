@@ -10,7 +10,6 @@ pub mod clouds;
 pub mod ece276a;
 pub mod kitti;
 pub mod npz;
-pub mod numeric;
 
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};

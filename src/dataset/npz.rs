@@ -641,7 +641,7 @@ impl NpzWriter {
             .finish()
             .map_err(|e| Error::file(&self.path, e))?
             .into_inner();
-        crate::outputs::atomic::write_file(&self.path, &bytes)
+        crate::base::atomic::write_file(&self.path, &bytes)
     }
 }
 

@@ -8,8 +8,8 @@ pub mod map;
 pub mod reference;
 pub mod relations;
 
+use crate::base::tum::read_tum;
 use crate::error::{Error, Result};
-use crate::outputs::tum::read_tum;
 use std::path::PathBuf;
 
 /// Timestamps sorted for nearest-stamp look-ups.

@@ -3,9 +3,9 @@
 //! significant digits) re-stamped onto the raw log's scans, so `gridslam`'s TUM files (stamped
 //! with the raw `ipc_timestamp`) can be scored against it with [`crate::eval::ate`].
 
+use crate::base::tum::StampedPose;
 use crate::dataset::carmen::CarmenLog;
 use crate::geometry::Rigid2;
-use crate::outputs::tum::StampedPose;
 
 /// Largest logger-clock difference (s) between a corrected scan and its raw original: the
 /// corrected log prints 1087.19 for 1087.190332.

@@ -8,10 +8,10 @@
 //! the |wrapped yaw difference| for planar motion). Reported: mean and population standard
 //! deviation (divide by N) of both, and the means of their squares (m², deg²).
 
+use crate::base::tum::StampedPose;
 use crate::error::{Error, Result, WithPath};
 use crate::eval::TimeIndex;
 use crate::geometry::Rigid3;
-use crate::outputs::tum::StampedPose;
 use nalgebra::{Rotation3, Vector3};
 use std::path::Path;
 
@@ -81,7 +81,7 @@ pub fn read_relations(path: &Path) -> Result<Vec<Relation>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     let mut relations = Vec::new();
     for (_, values) in
-        crate::dataset::numeric::parse_rows::<8>(path, &text, "t1 t2 x y z roll pitch yaw")?
+        crate::base::numeric::parse_rows::<8>(path, &text, "t1 t2 x y z roll pitch yaw")?
     {
         relations.push(Relation::from_xyz_rpy(
             values[0],

@@ -14,13 +14,32 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::Rigid;
-use crate::graph::linear::{LinearSolverKind, SparseSolver, VariableNumbering, number_variables};
+use crate::geometry::project_to_rotation;
+use crate::graph::linear::{LinearSolverKind, VariableNumbering, number_variables};
+use crate::graph::solver::SparseSolver;
 use crate::graph::sparse::BlockPattern;
 use crate::graph::{PoseGraph, PoseGroup};
-use crate::matching::kabsch::project_to_rotation;
 use nalgebra::{SMatrix, SVector};
 
 /// Replaces the free poses of `graph` by the chordal estimate.
+/// The groups chordal initialisation is defined for (SE(2), SE(3)): lets code generic over the
+/// group call [`initialize`] without naming the dimension.
+pub trait Chordal: PoseGroup {
+    fn chordal_initialize(graph: &mut PoseGraph<Self>) -> Result<()>;
+}
+
+impl Chordal for crate::graph::Se2 {
+    fn chordal_initialize(graph: &mut PoseGraph<Self>) -> Result<()> {
+        initialize::<Self, 2>(graph)
+    }
+}
+
+impl Chordal for crate::graph::Se3 {
+    fn chordal_initialize(graph: &mut PoseGraph<Self>) -> Result<()> {
+        initialize::<Self, 3>(graph)
+    }
+}
+
 pub fn initialize<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
     graph: &mut PoseGraph<G>,
 ) -> Result<()> {

@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::graph::g2o::{AnyG2o, G2oGraph, read_g2o_any, write_g2o};
-use crate::graph::{Cost, Kernel, LinearSolverKind, Method, OptimizerConfig, PoseGroup, optimize};
+use crate::graph::{Cost, Kernel, LinearSolverKind, Method, OptimizerConfig, optimize};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -74,7 +74,7 @@ fn parse_kernel(text: &Option<String>) -> Result<Option<Kernel>> {
     text.as_deref().map(Kernel::parse).transpose()
 }
 
-fn run_group<G: PoseGroup>(
+fn run_group<G: crate::graph::chordal::Chordal>(
     mut file: G2oGraph<G>,
     args: &PosegraphArgs,
     load_seconds: f64,
@@ -90,7 +90,7 @@ fn run_group<G: PoseGroup>(
     graph.validate().map_err(with_path)?;
     let start = Instant::now();
     if args.init == Init::Chordal {
-        G::chordal_initialize(graph).map_err(with_path)?;
+        crate::graph::chordal::Chordal::chordal_initialize(graph).map_err(with_path)?;
     }
     let init_seconds = start.elapsed().as_secs_f64();
     let config = OptimizerConfig {

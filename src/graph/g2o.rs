@@ -283,7 +283,7 @@ pub fn write_g2o<G: PoseGroup>(
     ids: Option<&[i64]>,
 ) -> Result<()> {
     let text = format_g2o(graph, ids).map_err(|e| Error::file(path, e))?;
-    crate::outputs::atomic::write_file(path, text.as_bytes())
+    crate::base::atomic::write_file(path, text.as_bytes())
 }
 
 /// The g2o text of `graph` (see [`write_g2o`]).

@@ -112,8 +112,6 @@ pub trait PoseGroup: Copy + Clone + std::fmt::Debug + Default + Send + Sync + 's
     fn pose_from_fields(fields: &[f64]) -> Self::Pose;
     /// The g2o fields of a pose (quaternion with w ≥ 0).
     fn pose_to_fields(pose: &Self::Pose) -> Vec<f64>;
-    /// Chordal initialisation (see [`crate::graph::chordal`]).
-    fn chordal_initialize(graph: &mut crate::graph::PoseGraph<Self>) -> crate::Result<()>;
 }
 
 /// SE(2): planar poses.
@@ -379,9 +377,6 @@ impl PoseGroup for Se2 {
     fn pose_to_fields(pose: &Rigid2) -> Vec<f64> {
         pose.to_xy_yaw().to_vec()
     }
-    fn chordal_initialize(graph: &mut crate::graph::PoseGraph<Self>) -> crate::Result<()> {
-        crate::graph::chordal::initialize::<Self, 2>(graph)
-    }
 }
 
 /// Quaternion vector part of R (normalised to w ≥ 0) and its derivative with respect to a
@@ -478,9 +473,6 @@ impl PoseGroup for Se3 {
         let q = pose.quaternion_xyzw();
         let t = pose.translation;
         vec![t.x, t.y, t.z, q[0], q[1], q[2], q[3]]
-    }
-    fn chordal_initialize(graph: &mut crate::graph::PoseGraph<Self>) -> crate::Result<()> {
-        crate::graph::chordal::initialize::<Self, 3>(graph)
     }
 }
 

@@ -11,11 +11,15 @@
 
 pub mod chordal;
 pub mod cli;
+#[cfg(feature = "faer")]
+pub mod faer_solver;
 pub mod g2o;
 pub mod group;
 pub mod linear;
 pub mod loop_closure;
 pub mod optimizer;
+pub mod problem;
+pub mod solver;
 pub mod sparse;
 #[cfg(feature = "faer")]
 pub mod supernodal;
@@ -281,7 +285,7 @@ impl<G: PoseGroup> PoseGraph<G> {
 
 /// Replaces the free poses by the chordal initialisation (rotations by linear least squares,
 /// projected onto SO(D), then translations); see [`chordal`].
-pub fn chordal_initialize<G: PoseGroup>(graph: &mut PoseGraph<G>) -> Result<()> {
+pub fn chordal_initialize<G: chordal::Chordal>(graph: &mut PoseGraph<G>) -> Result<()> {
     G::chordal_initialize(graph)
 }
 

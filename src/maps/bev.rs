@@ -67,7 +67,7 @@ impl BevImage {
 
     /// Writes the image as PNG, atomically.
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        crate::outputs::atomic::write_with(path, |tmp| {
+        crate::base::atomic::write_with(path, |tmp| {
             self.image
                 .save_with_format(tmp, image::ImageFormat::Png)
                 .map_err(|e| crate::Error::file(path, e))

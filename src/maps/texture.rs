@@ -631,7 +631,7 @@ pub fn write_texture_png(
     let pixels = texture_rgba_north_up(texture, free_mask);
     let image = image::RgbaImage::from_raw(g.width as u32, g.height as u32, pixels)
         .ok_or_else(|| Error::file(path, "texture size overflow"))?;
-    crate::outputs::atomic::write_with(path, |tmp| {
+    crate::base::atomic::write_with(path, |tmp| {
         image
             .save_with_format(tmp, image::ImageFormat::Png)
             .map_err(|e| Error::file(path, e))

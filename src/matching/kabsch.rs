@@ -1,26 +1,8 @@
 //! The Kabsch / Umeyama closed-form update: the rigid transform that best maps one weighted
 //! point set onto another in the least-squares sense, via an SVD of the cross-covariance.
 
-use crate::geometry::{Point, Rigid};
-use nalgebra::{DMatrix, SMatrix};
-
-/// The rotation closest (Frobenius) to `m`, with det = +1.
-///
-/// A D×D SVD is done on a dynamic matrix: it costs one tiny allocation per call (once per ICP
-/// iteration, never per point) and keeps this function free of nalgebra's dimension bounds.
-pub fn project_to_rotation<const D: usize>(m: &SMatrix<f64, D, D>) -> SMatrix<f64, D, D> {
-    let svd = DMatrix::from_column_slice(D, D, m.as_slice()).svd(true, true);
-    let (Some(mut u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return SMatrix::identity();
-    };
-    if (&u * &v_t).determinant() < 0.0 {
-        // Reflection: flip the axis of the smallest singular value (nalgebra sorts them
-        // in descending order, so it is the last column).
-        let mut last = u.column_mut(D - 1);
-        last.neg_mut();
-    }
-    SMatrix::<f64, D, D>::from_column_slice((&u * &v_t).as_slice())
-}
+use crate::geometry::{Point, Rigid, project_to_rotation};
+use nalgebra::SMatrix;
 
 /// Weighted sums for one Kabsch solve; accumulate pairs, then [`KabschSums::solve`].
 #[derive(Clone, Debug)]

@@ -4,9 +4,9 @@
 //! All images are north up: the first image row is the highest y, whereas
 //! [`OccupancyGrid`] row 0 is the lowest y.
 
+use crate::base::atomic::write_file;
 use crate::error::{Error, Result};
 use crate::maps::occupancy::{CellState, OccupancyGrid};
-use crate::outputs::atomic::write_file;
 use image::{ImageFormat, Rgb, RgbImage};
 use std::fmt::Write as _;
 use std::path::Path;

@@ -2,8 +2,8 @@
 //! labels, axis titles, legend), drawn with `image` and the built-in `font8x8` bitmap font so
 //! no system font is needed. Same tracks ⇒ same PNG bytes.
 
+use crate::base::atomic::write_file;
 use crate::error::Result;
-use crate::outputs::atomic::write_file;
 use crate::outputs::mapfiles::{draw_segment, encode_png, put_pixel_clipped};
 use font8x8::UnicodeFonts;
 use image::{Rgb, RgbImage};

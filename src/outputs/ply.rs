@@ -29,7 +29,7 @@ pub fn ply_binary_bytes(points: &[Point<3>], comment: &str) -> Vec<u8> {
 
 /// Writes `points` as a binary little-endian PLY, atomically.
 pub fn write_ply_binary(path: &Path, points: &[Point<3>], comment: &str) -> Result<()> {
-    crate::outputs::atomic::write_file(path, &ply_binary_bytes(points, comment))
+    crate::base::atomic::write_file(path, &ply_binary_bytes(points, comment))
 }
 
 /// Reads back a PLY written by [`write_ply_binary`] (binary little-endian, exactly float x, y,

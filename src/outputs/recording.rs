@@ -110,7 +110,7 @@ fn write_recording(
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| Error::file(parent, e))?;
     }
-    crate::outputs::atomic::write_with(path, |tmp| {
+    crate::base::atomic::write_with(path, |tmp| {
         // The default view follows scan time (rerun would otherwise pick a timeline itself).
         let blueprint = rerun::blueprint::Blueprint::auto()
             .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(TIMELINE_SCAN_TIME));

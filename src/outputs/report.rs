@@ -139,7 +139,7 @@ pub struct RunReport {
 
 /// Writes `report` as pretty JSON to `path`, atomically.
 pub fn write_report(path: &Path, report: &RunReport) -> Result<()> {
-    crate::outputs::atomic::write_json(path, report)
+    crate::base::atomic::write_json(path, report)
 }
 
 #[cfg(test)]

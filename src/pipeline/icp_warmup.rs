@@ -7,13 +7,13 @@
 //! start ICP can lock onto a mirrored pose, so starts are taken on a grid of yaw angles about
 //! the vertical (z) axis and the start with the smallest median residual wins.
 
+use crate::base::atomic::write_with;
+use crate::base::out_dir::{OutputDir, check_target};
 use crate::dataset::clouds::read_cloud;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid3};
 use crate::matching::icp::{IcpParams, KdTarget, RobustKernel, align};
 use crate::matching::voxel::voxel_downsample;
-use crate::outputs::atomic::write_with;
-use crate::outputs::out_dir::{OutputDir, check_target};
 use nalgebra::{Rotation3, Vector3};
 use serde::Serialize;
 use std::path::{Path, PathBuf};

@@ -8,6 +8,9 @@
 //! when a calibration is known, Velodyne poses otherwise; `map.ply` and `map_bev.png` are in the
 //! Velodyne world frame (z up).
 
+use crate::base::atomic::write_json;
+use crate::base::out_dir::{OutputDir, check_target};
+use crate::base::tum::{StampedPose, write_tum};
 use crate::dataset::kitti::{
     self, FrameRange, KITTI_VERTICAL_ANGLE_OFFSET_DEG, ScanFile, correct_vertical_angle,
     read_velodyne_bin_into,
@@ -26,10 +29,7 @@ use crate::matching::{
     ConstantVelocity, IcpParams, KdTarget, NeighbourSearch, RobustKernel, ScanToMap,
     ScanToMapParams, VoxelDownsampler, VoxelFilter, align,
 };
-use crate::outputs::atomic::write_json;
-use crate::outputs::out_dir::{OutputDir, check_target};
 use crate::outputs::ply::write_ply_binary;
-use crate::outputs::tum::{StampedPose, write_tum};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;

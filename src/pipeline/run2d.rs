@@ -1,6 +1,8 @@
 //! `gridslam run INPUT --out DIR`: the 2D pipeline. It only wires the stages —
 //! dataset → odometry → matching → graph → maps → outputs — and times each one.
 
+use crate::base::out_dir::OutputDir;
+use crate::base::tum;
 use crate::config::Config;
 use crate::dataset::{self, Dataset2d, DatasetFormat};
 use crate::error::{Error, Result};
@@ -8,9 +10,8 @@ use crate::geometry::{Point, Rigid2};
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
-use crate::outputs::out_dir::OutputDir;
 use crate::outputs::report::{RunReport, StageTimer, write_report};
-use crate::outputs::{mapfiles, plot, tum};
+use crate::outputs::{mapfiles, plot};
 use crate::pipeline::loop_closing::{LoopClosing, close_loops};
 use std::path::{Path, PathBuf};
 
@@ -96,7 +97,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
         ));
     }
-    crate::outputs::out_dir::check_target(&args.out, &[&args.input])?;
+    crate::base::out_dir::check_target(&args.out, &[&args.input])?;
     let config = Config::load(args.config.as_deref())?;
     let format = match args.format {
         Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,

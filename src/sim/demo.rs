@@ -12,14 +12,14 @@
 //! texture against `groundtruth/texture.png`. The map frame is the robot's first pose, which
 //! the simulator puts at the world origin, so the texture needs no alignment.
 
+use crate::base::out_dir::OutputDir;
+use crate::base::tum::{StampedPose, read_tum};
 use crate::config::Config;
 use crate::error::{Error, Result, WithPath};
 use crate::eval::{ate, map::CellMap};
 use crate::geometry::Rigid2;
 use crate::maps::texture::GridGeometry;
-use crate::outputs::out_dir::OutputDir;
 use crate::outputs::report::StageTimer;
-use crate::outputs::tum::{StampedPose, read_tum};
 use crate::sim::{self, SimConfig, groundtruth};
 use std::path::PathBuf;
 

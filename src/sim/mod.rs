@@ -37,11 +37,11 @@ pub mod rng;
 pub mod sensors;
 pub mod world;
 
+use crate::base::out_dir::OutputDir;
 use crate::dataset::ece276a::{Ece276aRecording, Kinect};
 use crate::dataset::ece276a::{disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result, WithPath};
 use crate::maps::texture::{KINECT_HEIGHT, KINECT_WIDTH, KinectCalibration};
-use crate::outputs::out_dir::OutputDir;
 use motion::{MotionConfig, Trajectory};
 use rng::Rng;
 use sensors::{EncoderConfig, HokuyoConfig, ImuConfig};
@@ -262,7 +262,7 @@ pub struct SimSummary {
 
 /// Writes the dataset and ground truth into `out_dir` (built under a temporary name and moved
 /// into place when complete). An existing `out_dir` is replaced only if it is an earlier
-/// gridslam output (see [`crate::outputs::out_dir`]).
+/// gridslam output (see [`crate::base::out_dir`]).
 pub fn write_simulation(out_dir: &Path, sim: &Simulation) -> Result<SimSummary> {
     let out = OutputDir::create(out_dir, &[])?;
     let root = out.path();
@@ -281,7 +281,7 @@ pub fn write_simulation(out_dir: &Path, sim: &Simulation) -> Result<SimSummary> 
         .map(|h| h.time_stamps.clone())
         .unwrap_or_default();
     let poses: Vec<_> = hokuyo_unix.iter().map(|&t| sim.pose_at_unix(t)).collect();
-    crate::outputs::tum::write_tum_2d(&gt.join("trajectory.tum"), hokuyo_unix, &poses)?;
+    crate::base::tum::write_tum_2d(&gt.join("trajectory.tum"), hokuyo_unix, &poses)?;
     groundtruth::write_maps(&gt, &sim.world, &sim.world.faces())?;
     let bytes = dir_size(root)?;
     let out_dir = out.commit()?;
@@ -470,7 +470,7 @@ pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
     let started = std::time::Instant::now();
-    crate::outputs::out_dir::check_target(&args.out, &[])?;
+    crate::base::out_dir::check_target(&args.out, &[])?;
     let config = config_from_args(args)?;
     let sim = simulate(&config)?;
     let summary = write_simulation(&args.out, &sim)?;

@@ -289,7 +289,7 @@ impl Drop for OutputDir {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::outputs::atomic::write_file;
+    use crate::base::atomic::write_file;
 
     #[test]
     fn uncommitted_dir_leaves_nothing() {

@@ -31,7 +31,7 @@ pub fn format_tum(poses: &[StampedPose]) -> String {
 }
 
 pub fn write_tum(path: &Path, poses: &[StampedPose]) -> Result<()> {
-    crate::outputs::atomic::write_file(path, format_tum(poses).as_bytes())
+    crate::base::atomic::write_file(path, format_tum(poses).as_bytes())
 }
 
 /// Writes planar poses (`T_world_robot` in SE(2)) as TUM.
@@ -53,7 +53,7 @@ pub fn read_tum(path: &Path) -> Result<Vec<StampedPose>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
     let mut poses = Vec::new();
     for (line_no, values) in
-        crate::dataset::numeric::parse_rows::<8>(path, &text, "t x y z qx qy qz qw")?
+        crate::base::numeric::parse_rows::<8>(path, &text, "t x y z qx qy qz qw")?
     {
         let qn = (values[4..8].iter().map(|v| v * v).sum::<f64>()).sqrt();
         if qn < 1e-9 {

@@ -19,7 +19,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::error::{Error, Result};
-use crate::graph::linear::{NotPositiveDefinite, SparseSolver};
+use crate::graph::solver::{NotPositiveDefinite, SparseSolver};
 use crate::graph::sparse::{BlockPattern, Triangle};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place};
@@ -34,93 +34,8 @@ const DENSE_KERNEL_FLOPS: usize = 1 << 16;
 /// Panels at least this wide are factored by faer's dense Cholesky.
 const DENSE_PANEL_WIDTH: usize = 64;
 
-/// A fill-reducing order of the `n_blocks` block variables coupled by `pairs` (see
-/// [`crate::graph::linear::LinearSolverKind::block_order`]): faer's AMD on the block graph,
-/// then a postorder of the elimination tree of the reordered graph.
-pub fn postordered_amd(n_blocks: usize, pairs: &[(usize, usize)]) -> Result<Vec<usize>> {
-    let amd = crate::graph::linear::block_amd_order(n_blocks, pairs)?;
-    let position = crate::graph::linear::inverse_permutation(&amd);
-    let renumbered: Vec<(usize, usize)> = pairs
-        .iter()
-        .map(|&(a, b)| (position[a], position[b]))
-        .collect();
-    let parent = elimination_tree(n_blocks, &lower_adjacency(n_blocks, &renumbered));
-    Ok(postorder(&parent).into_iter().map(|k| amd[k]).collect())
-}
-
-/// For each column j, the rows i > j coupled to it (sorted, deduplicated).
-fn lower_adjacency(n: usize, pairs: &[(usize, usize)]) -> Vec<Vec<usize>> {
-    let mut below = vec![Vec::new(); n];
-    for &(a, b) in pairs {
-        if a != b {
-            below[a.min(b)].push(a.max(b));
-        }
-    }
-    for rows in &mut below {
-        rows.sort_unstable();
-        rows.dedup();
-    }
-    below
-}
-
-/// Elimination tree (parent of each column, NONE for roots) from the rows below each column
-/// (Liu's algorithm with path compression, run over the rows of the upper triangle).
-fn elimination_tree(n: usize, below: &[Vec<usize>]) -> Vec<usize> {
-    // above[i]: the columns j < i with A[i, j] ≠ 0.
-    let mut above = vec![Vec::new(); n];
-    for (j, rows) in below.iter().enumerate() {
-        for &i in rows {
-            above[i].push(j);
-        }
-    }
-    let mut parent = vec![NONE; n];
-    let mut ancestor = vec![NONE; n];
-    for i in 0..n {
-        for &j in &above[i] {
-            let mut r = j;
-            while ancestor[r] != NONE && ancestor[r] != i {
-                let next = ancestor[r];
-                ancestor[r] = i;
-                r = next;
-            }
-            if ancestor[r] == NONE {
-                ancestor[r] = i;
-                parent[r] = i;
-            }
-        }
-    }
-    parent
-}
-
-/// A postorder of the forest `parent` (children in increasing order): `post[k]` is the
-/// k-th node.
-fn postorder(parent: &[usize]) -> Vec<usize> {
-    let n = parent.len();
-    let mut children = vec![Vec::new(); n];
-    let mut roots = Vec::new();
-    for (k, &p) in parent.iter().enumerate() {
-        if p == NONE {
-            roots.push(k);
-        } else {
-            children[p].push(k);
-        }
-    }
-    let mut post = Vec::with_capacity(n);
-    let mut stack: Vec<(usize, usize)> = Vec::new();
-    for &root in &roots {
-        stack.push((root, 0));
-        while let Some(&mut (node, ref mut next)) = stack.last_mut() {
-            if let Some(&child) = children[node].get(*next) {
-                *next += 1;
-                stack.push((child, 0));
-            } else {
-                post.push(node);
-                stack.pop();
-            }
-        }
-    }
-    post
-}
+mod symbolic;
+pub use symbolic::postordered_amd;
 
 /// One descendant's update of a supernode: the rows `d_first..d_mid` of the descendant's
 /// pattern fall in the target's columns, rows `d_first..` all in the target's rows, whose
@@ -207,225 +122,9 @@ impl BlockSupernodalSolver {
     }
 }
 
-/// Column structures of L at block level (rows below the diagonal), from the rows below
-/// each column of A and the elimination tree.
-fn column_structures(below: &[Vec<usize>], parent: &[usize]) -> Vec<Vec<usize>> {
-    let n = below.len();
-    let mut children = vec![Vec::new(); n];
-    for (k, &p) in parent.iter().enumerate() {
-        if p != NONE {
-            children[p].push(k);
-        }
-    }
-    let mut mark = vec![NONE; n];
-    let mut structs: Vec<Vec<usize>> = Vec::with_capacity(n);
-    for j in 0..n {
-        let mut rows: Vec<usize> = Vec::new();
-        mark[j] = j;
-        for &i in &below[j] {
-            if mark[i] != j {
-                mark[i] = j;
-                rows.push(i);
-            }
-        }
-        for &c in &children[j] {
-            for &i in &structs[c] {
-                if mark[i] != j {
-                    mark[i] = j;
-                    rows.push(i);
-                }
-            }
-        }
-        rows.sort_unstable();
-        structs.push(rows);
-    }
-    structs
-}
-
-/// faer's default relaxation: merging two supernodes into one of `n` scalar columns with a
-/// fraction `z` of explicit zeros is allowed when this holds.
-fn relaxed_merge_allowed(n: usize, z: f64) -> bool {
-    (n <= 4 && z < 1.0) || (n <= 16 && z < 0.8) || (n <= 48 && z < 0.1) || z < 0.05
-}
-
 impl SparseSolver for BlockSupernodalSolver {
     fn analyse(&mut self, pattern: &BlockPattern) -> Result<()> {
-        if pattern.triangle != Triangle::Lower {
-            return Err(Error::msg(
-                "the block supernodal solver reads the lower triangle",
-            ));
-        }
-        let b = pattern.block;
-        let nb = pattern.n_blocks;
-        let (block_colptr, block_rowval) = pattern.block_csc();
-        let below: Vec<Vec<usize>> = (0..nb)
-            .map(|j| {
-                block_rowval[block_colptr[j]..block_colptr[j + 1]]
-                    .iter()
-                    .copied()
-                    .filter(|&i| i > j)
-                    .collect()
-            })
-            .collect();
-        let parent = elimination_tree(nb, &below);
-        let structs = column_structures(&below, &parent);
-        let mut n_children = vec![0usize; nb];
-        for &p in &parent {
-            if p != NONE {
-                n_children[p] += 1;
-            }
-        }
-
-        // Fundamental supernodes: j joins j − 1's when it is its only child's parent and
-        // the structures nest exactly.
-        let mut fundamental: Vec<usize> = Vec::new();
-        for j in 0..nb {
-            let joins = j > 0
-                && parent[j - 1] == j
-                && n_children[j] == 1
-                && structs[j - 1].len() == structs[j].len() + 1;
-            if !joins {
-                fundamental.push(j);
-            }
-        }
-        fundamental.push(nb);
-
-        // Relaxed amalgamation of a supernode into the next one when that is its parent.
-        // (first block, end block, true scalar nonzeros); the pattern is that of the last
-        // block column.
-        let true_nnz = |j: usize| b * (b + 1) / 2 + b * b * structs[j].len();
-        let mut groups: Vec<(usize, usize, usize)> = Vec::new();
-        for w in fundamental.windows(2) {
-            let (start, end) = (w[0], w[1]);
-            let nnz: usize = (start..end).map(true_nnz).sum();
-            if let Some(last) = groups.last_mut() {
-                let child_parent = structs[last.1 - 1].first().copied().unwrap_or(NONE);
-                if last.1 == start && (start..end).contains(&child_parent) {
-                    let n = b * (end - last.0);
-                    let h = b * structs[end - 1].len();
-                    let stored = n * (n + 1) / 2 + n * h;
-                    let z = 1.0 - (last.2 + nnz) as f64 / stored as f64;
-                    if relaxed_merge_allowed(n, z) {
-                        last.1 = end;
-                        last.2 += nnz;
-                        continue;
-                    }
-                }
-            }
-            groups.push((start, end, nnz));
-        }
-
-        let ns = groups.len();
-        self.b = b;
-        self.n_blocks = nb;
-        self.first = groups
-            .iter()
-            .map(|g| g.0)
-            .chain(std::iter::once(nb))
-            .collect();
-        self.pattern_ptr = vec![0];
-        self.pattern.clear();
-        for g in &groups {
-            self.pattern.extend_from_slice(&structs[g.1 - 1]);
-            self.pattern_ptr.push(self.pattern.len());
-        }
-        let mut supernode_of = vec![0usize; nb];
-        for s in 0..ns {
-            for j in self.first[s]..self.first[s + 1] {
-                supernode_of[j] = s;
-            }
-        }
-        self.panel_ptr = vec![0];
-        for s in 0..ns {
-            let size = self.rows(s) * self.cols(s);
-            self.panel_ptr.push(self.panel_ptr[s] + size);
-        }
-
-        // Local block row of each block row of supernode s (its columns, then its pattern).
-        let local_rows = |solver: &Self, s: usize, local: &mut [usize]| {
-            let (f, e) = (solver.first[s], solver.first[s + 1]);
-            for j in f..e {
-                local[j] = j - f;
-            }
-            for (k, &i) in solver.pattern_of(s).iter().enumerate() {
-                local[i] = e - f + k;
-            }
-        };
-
-        // Updates: each run of a descendant's pattern inside one supernode's columns.
-        let mut per_target: Vec<Vec<(usize, usize, usize)>> = vec![Vec::new(); ns];
-        for d in 0..ns {
-            let pat = self.pattern_of(d);
-            let mut k = 0;
-            while k < pat.len() {
-                let target = supernode_of[pat[k]];
-                let mut end = k + 1;
-                while end < pat.len() && supernode_of[pat[end]] == target {
-                    end += 1;
-                }
-                per_target[target].push((d, k, end));
-                k = end;
-            }
-        }
-        let mut local = vec![NONE; nb];
-        self.update_ptr = vec![0];
-        self.updates.clear();
-        self.map.clear();
-        for (s, list) in per_target.iter().enumerate() {
-            local_rows(self, s, &mut local);
-            for &(d, d_first, d_mid) in list {
-                let map_start = self.map.len();
-                let rows = &self.pattern[self.pattern_ptr[d] + d_first..self.pattern_ptr[d + 1]];
-                for &i in rows {
-                    debug_assert_ne!(local[i], NONE);
-                    self.map.push(local[i]);
-                }
-                self.updates.push(Update {
-                    source: d,
-                    d_first,
-                    d_mid,
-                    map_start,
-                });
-            }
-            self.update_ptr.push(self.updates.len());
-            for &i in self.pattern_of(s) {
-                local[i] = NONE;
-            }
-        }
-
-        // Destinations of H's stored entries.
-        self.destination = vec![0; pattern.nnz()];
-        self.value_ptr = vec![0];
-        for s in 0..ns {
-            local_rows(self, s, &mut local);
-            let ld = self.rows(s);
-            for bj in self.first[s]..self.first[s + 1] {
-                for cc in 0..b {
-                    let col = bj * b + cc;
-                    let local_col = (bj - self.first[s]) * b + cc;
-                    for k in pattern.colptr[col]..pattern.colptr[col + 1] {
-                        let row = pattern.rowval[k];
-                        let local_row = local[row / b] * b + row % b;
-                        self.destination[k] = self.panel_ptr[s] + local_col * ld + local_row;
-                    }
-                }
-            }
-            self.value_ptr.push(pattern.colptr[self.first[s + 1] * b]);
-        }
-
-        self.l = vec![0.0; self.panel_ptr[ns]];
-        let max_rows = (0..ns).map(|s| self.rows(s)).max().unwrap_or(0);
-        self.work = vec![0.0; max_rows * max_rows];
-        let max_cols = (0..ns).map(|s| self.cols(s)).max().unwrap_or(0);
-        self.cholesky_buffer = Some(MemBuffer::new(
-            faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
-                max_cols,
-                Par::Seq,
-                Default::default(),
-            ),
-        ));
-        self.factored = false;
-        Ok(())
+        symbolic::analyse(self, pattern)
     }
 
     fn factor(&mut self, values: &[f64]) -> Result<(), NotPositiveDefinite> {
@@ -782,7 +481,7 @@ mod tests {
     /// Dense SPD reference: a random-ish sparse block matrix, solved both ways.
     fn check(b: usize, n_blocks: usize, pairs: &[(usize, usize)]) {
         let order = postordered_amd(n_blocks, pairs).unwrap();
-        let position = crate::graph::linear::inverse_permutation(&order);
+        let position = crate::graph::solver::inverse_permutation(&order);
         let pairs: Vec<(usize, usize)> = pairs
             .iter()
             .map(|&(a, c)| (position[a], position[c]))
