@@ -19,13 +19,13 @@ MAX_LINES = 800
 
 # Layer of each top-level module: a file may import files of its own layer or lower ones.
 LAYERS = {
-    "error": 0, "base": 0,
-    "geometry": 1, "config": 1,
+    "error": 0, "geometry": 0,
+    "base": 1,
     "dataset": 2, "odometry": 2,
     "matching": 3, "graph": 3,
     "loop_closing": 4, "maps": 4,
     "eval": 5, "outputs": 5, "sim": 5,
-    "pipeline": 6,
+    "config": 6, "pipeline": 6,
     "cli": 7, "lib": 8, "main": 8,
 }
 

@@ -5,12 +5,14 @@
 //! `sim` writing synthetic datasets, and `pipeline` wiring the stages for each CLI command.
 
 pub mod base;
+pub mod cli;
 pub mod config;
 pub mod dataset;
 pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod graph;
+pub mod loop_closing;
 pub mod maps;
 pub mod matching;
 pub mod odometry;

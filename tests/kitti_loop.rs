@@ -4,10 +4,9 @@
 mod common;
 
 use gridslam::geometry::{Point, Rigid3};
+use gridslam::loop_closing::{KeyframeScan, LoopClosureConfig};
 use gridslam::matching::voxel_downsample;
-use gridslam::pipeline::kitti::{
-    KittiLoopClosureConfig, KittiRunOptions, LoopKeyframe, close_loops, run_sequence,
-};
+use gridslam::pipeline::kitti::{KittiRunOptions, close_loops, run_sequence};
 use nalgebra::Vector3;
 
 /// Deterministic pseudo-random numbers in [0, 1).
@@ -96,7 +95,7 @@ fn verified_loop_closures_undo_odometry_drift() {
     let world = world();
     let truth = truth();
     let odometry = drifted(&truth);
-    let keyframes: Vec<LoopKeyframe> = (0..truth.len())
+    let keyframes: Vec<KeyframeScan<3>> = (0..truth.len())
         .step_by(5)
         .map(|k| {
             let sensor_from_world = truth[k].inverse();
@@ -107,25 +106,26 @@ fn verified_loop_closures_undo_odometry_drift() {
                 .collect();
             let target_points = voxel_downsample(&scan, 0.5);
             let source_points = voxel_downsample(&target_points, 1.5);
-            LoopKeyframe {
+            KeyframeScan {
                 pose_index: k,
                 target_points,
                 source_points,
             }
         })
         .collect();
-    let config = KittiLoopClosureConfig {
+    let config = LoopClosureConfig {
         enabled: true,
-        ..KittiLoopClosureConfig::default()
+        ..LoopClosureConfig::kitti()
     };
     let before = mean_position_error(&odometry, &truth);
     let end_before = (odometry[99].translation - truth[99].translation).norm();
-    let (corrected, report) = close_loops(&odometry, &keyframes, &config).unwrap();
+    let (corrected, closed) = close_loops(&odometry, &keyframes, &config).unwrap();
+    let report = &closed.report;
     let after = mean_position_error(&corrected, &truth);
     let end_after = (corrected[99].translation - truth[99].translation).norm();
-    assert!(report.accepted >= 1, "{:?}", report.pairs);
+    assert!(report.accepted >= 1, "{:?}", closed.attempts);
     // Every accepted pair really is a loop: near in truth.
-    for pair in report.pairs.iter().filter(|p| p.accepted) {
+    for pair in closed.attempts.iter().filter(|p| p.accepted) {
         let d = (truth[pair.older].translation - truth[pair.newer].translation).norm();
         assert!(d < 10.0, "{pair:?}: {d} m apart in truth");
     }
@@ -154,7 +154,7 @@ fn real_sequence_without_revisits_keeps_the_odometry() {
     };
     let plain = run_sequence(&seq, &options).unwrap();
     options.config.loop_closure.enabled = true;
-    options.config.loop_closure.keyframe_every = 2;
+    options.config.loop_closure.keyframes.every_frames = 2;
     let closed = run_sequence(&seq, &options).unwrap();
     let report = closed.loop_closure.unwrap();
     assert_eq!((report.keyframes, report.accepted), (3, 0));

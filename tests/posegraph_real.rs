@@ -5,7 +5,8 @@ mod common;
 
 use common::real_data;
 use gridslam::graph::g2o::{AnyG2o, read_g2o_any};
-use gridslam::graph::{Cost, Method, OptimizerConfig, PoseGroup, optimize};
+use gridslam::graph::chordal::Chordal;
+use gridslam::graph::{Cost, Method, OptimizerConfig, optimize};
 
 /// Optimises `file` and returns (SE-Sync objective F, g2o χ²) at the result.
 fn solve(file: &str, cost: Cost, chordal: bool, method: Method) -> (f64, f64) {
@@ -14,7 +15,7 @@ fn solve(file: &str, cost: Cost, chordal: bool, method: Method) -> (f64, f64) {
         method,
         ..OptimizerConfig::default()
     };
-    fn run<G: PoseGroup>(
+    fn run<G: Chordal>(
         mut graph: gridslam::graph::PoseGraph<G>,
         chordal: bool,
         config: &OptimizerConfig,

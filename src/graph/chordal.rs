@@ -193,6 +193,7 @@ fn add_off_diagonal<const D: usize>(
 
 #[cfg(test)]
 mod tests {
+    use super::Chordal;
     use crate::geometry::{Rigid2, Rigid3};
     use crate::graph::{Edge, PoseGraph, PoseGroup, Se2, Se3};
 
@@ -217,7 +218,7 @@ mod tests {
                 Se2::information_identity(),
             ));
         }
-        Se2::chordal_initialize(&mut g).unwrap();
+        <Se2 as Chordal>::chordal_initialize(&mut g).unwrap();
         for (p, t) in g.poses.iter().zip(&truth) {
             assert!((p.translation - t.translation).norm() < 1e-9);
             assert!((p.rotation - t.rotation).norm() < 1e-9);
@@ -249,7 +250,7 @@ mod tests {
             truth3[5].between(&truth3[0]),
             Se3::information_identity(),
         ));
-        Se3::chordal_initialize(&mut g3).unwrap();
+        <Se3 as Chordal>::chordal_initialize(&mut g3).unwrap();
         for (p, t) in g3.poses.iter().zip(&truth3) {
             assert!((p.translation - t.translation).norm() < 1e-9);
             assert!((p.rotation - t.rotation).norm() < 1e-9);

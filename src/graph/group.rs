@@ -83,6 +83,10 @@ pub trait PoseGroup: Copy + Clone + std::fmt::Debug + Default + Send + Sync + 's
 
     fn information_entry(info: &Self::Information, row: usize, col: usize) -> f64;
     fn information_from_fn(f: impl FnMut(usize, usize) -> f64) -> Self::Information;
+    /// The diagonal information of a measurement with translation standard deviation
+    /// `sigma_m` on every axis and rotation standard deviation `sigma_rad`, in this group's
+    /// g2o error order.
+    fn isotropic_information(sigma_m: f64, sigma_rad: f64) -> Self::Information;
     /// Identity information (unit weights).
     fn information_identity() -> Self::Information {
         Self::information_from_fn(|r, c| if r == c { 1.0 } else { 0.0 })
@@ -309,6 +313,14 @@ impl PoseGroup for Se2 {
     const EDGE_TAG: &'static str = "EDGE_SE2";
     const POSE_FIELDS: usize = 3;
 
+    fn isotropic_information(sigma_m: f64, sigma_rad: f64) -> Self::Information {
+        SMatrix::<f64, 3, 3>::from_diagonal(&Vector3::new(
+            1.0 / (sigma_m * sigma_m),
+            1.0 / (sigma_m * sigma_m),
+            1.0 / (sigma_rad * sigma_rad),
+        ))
+    }
+
     fn identity() -> Rigid2 {
         Rigid2::identity()
     }
@@ -401,6 +413,16 @@ impl PoseGroup for Se3 {
     const VERTEX_TAG: &'static str = "VERTEX_SE3:QUAT";
     const EDGE_TAG: &'static str = "EDGE_SE3:QUAT";
     const POSE_FIELDS: usize = 7;
+
+    /// The rotation rows carry the quaternion's vector part ≈ θ/2, hence the factor 4.
+    fn isotropic_information(sigma_m: f64, sigma_rad: f64) -> Self::Information {
+        let (it, ir) = (1.0 / (sigma_m * sigma_m), 4.0 / (sigma_rad * sigma_rad));
+        Self::information_from_fn(|r, c| match (r == c, r < 3) {
+            (true, true) => it,
+            (true, false) => ir,
+            _ => 0.0,
+        })
+    }
 
     fn identity() -> Rigid3 {
         Rigid3::identity()

@@ -10,13 +10,13 @@
 //! SE-Sync optima are reached with `Cost::Sesync`, whose global minimum is f*.
 
 pub mod chordal;
-pub mod cli;
+
 #[cfg(feature = "faer")]
 pub mod faer_solver;
 pub mod g2o;
 pub mod group;
 pub mod linear;
-pub mod loop_closure;
+
 pub mod optimizer;
 pub mod problem;
 pub mod solver;
@@ -24,7 +24,6 @@ pub mod sparse;
 #[cfg(feature = "faer")]
 pub mod supernodal;
 
-pub use cli::{PosegraphArgs, run_posegraph};
 pub use group::{Cost, PoseGroup, Se2, Se3};
 pub use linear::LinearSolverKind;
 pub use optimizer::{Method, OptimizeReport, OptimizerConfig, optimize};

@@ -367,6 +367,7 @@ fn levenberg_marquardt<G: PoseGroup>(
 mod tests {
     use super::*;
     use crate::geometry::{Rigid2, Rigid3};
+    use crate::graph::Kernel;
     use crate::graph::{Edge, Se2, Se3};
 
     /// A square loop with consistent measurements: the optimum has χ² = 0 and recovers the

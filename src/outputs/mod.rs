@@ -8,3 +8,4 @@ pub mod progress;
 #[cfg(feature = "rerun")]
 pub mod recording;
 pub mod report;
+pub mod results;

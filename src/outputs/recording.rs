@@ -33,13 +33,12 @@
 //! With several ECE datasets in one run, each dataset's entities sit under its own root,
 //! `{dataset}/world/...`.
 
-use crate::config::Config;
 use crate::dataset::kitti::{correct_vertical_angle, list_scans, read_velodyne_bin_into};
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2, Rigid3};
+use crate::maps::MappingConfig;
 use crate::maps::occupancy::{CellState, MapBuilder, OccupancyGrid};
-use crate::pipeline::kitti::{KittiConfig, KittiRun};
-use crate::pipeline::run2d::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED, SlamRun};
+use crate::outputs::results::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED, KittiRun, SlamRun};
 use rerun::{RecordingStream, RecordingStreamBuilder};
 use std::path::Path;
 
@@ -137,7 +136,7 @@ fn write_recording(
 
 /// Writes the recording of one or more 2D runs (several when an ECE run processed several
 /// datasets: each then gets its own entity root).
-pub fn record_slam_runs(runs: &[SlamRun], config: &Config, path: &Path) -> Result<()> {
+pub fn record_slam_runs(runs: &[SlamRun], mapping: &MappingConfig, path: &Path) -> Result<()> {
     let name = match runs {
         [run] => run.dataset_name.clone(),
         _ => runs
@@ -152,7 +151,7 @@ pub fn record_slam_runs(runs: &[SlamRun], config: &Config, path: &Path) -> Resul
                 1 => String::new(),
                 _ => format!("{}/", entity_name(&run.dataset_name)),
             };
-            record_slam_run(rec, run, config, &root)?;
+            record_slam_run(rec, run, mapping, &root)?;
         }
         Ok(())
     })
@@ -171,7 +170,12 @@ fn entity_name(name: &str) -> String {
 }
 
 /// One 2D run under `root` (empty, or `name/`).
-fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) -> Result<()> {
+fn record_slam_run(
+    rec: &Recording,
+    run: &SlamRun,
+    mapping: &MappingConfig,
+    root: &str,
+) -> Result<()> {
     let n = run.times_s.len();
     let optimized_len = run.optimized().map_or(n, <[Rigid2]>::len);
     if n == 0
@@ -202,7 +206,7 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
         .loop_closing
         .as_ref()
         .map_or(&[][..], |l| l.attempts.as_slice());
-    let mut map = MapBuilder::new(run.sensor_robot, &config.mapping);
+    let mut map = MapBuilder::new(run.sensor_robot, mapping);
     let start_s = run.times_s[0];
     let mut last_snapshot_s = f64::NEG_INFINITY;
     for i in 0..n {
@@ -237,9 +241,7 @@ fn record_slam_run(rec: &Recording, run: &SlamRun, config: &Config, root: &str) 
             log_closures(
                 rec,
                 &world,
-                attempts
-                    .iter()
-                    .map(|a| (a.older_scan, a.newer_scan, a.accepted)),
+                attempts.iter().map(|a| (a.older, a.newer, a.accepted)),
                 i,
                 |k| best.get(k).map(|p| xyz2(&p.translation)),
             )?;
@@ -377,11 +379,12 @@ fn transform_of(t: &Rigid3) -> rerun::Transform3D {
 }
 
 /// Writes the recording of a KITTI run. The scans are re-read from `seq_dir` (the run keeps
-/// none) with the run's vertical correction, and placed with the run's final poses.
+/// none) with the run's vertical correction (`None`: off), and placed with the run's final
+/// poses.
 pub fn record_kitti_run(
     run: &KittiRun,
     seq_dir: &Path,
-    config: &KittiConfig,
+    vertical_correction_deg: Option<f64>,
     path: &Path,
 ) -> Result<()> {
     let n = run.frames.len();
@@ -402,12 +405,9 @@ pub fn record_kitti_run(
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         rec.log_static("world/sensor", &rerun::TransformAxes3D::new(2.0))?;
         let ground_truth = run.evaluation.as_ref().map(|e| e.gt_velo.as_slice());
-        let pairs = run
-            .loop_closure
-            .as_ref()
-            .map_or(&[][..], |l| l.pairs.as_slice());
+        let pairs = run.loop_closure_attempts.as_slice();
         let (mut bytes, mut points_velo) = (Vec::new(), Vec::new());
-        let vertical_offset_rad = config.vertical_correction_deg.to_radians();
+        let vertical_offset_rad = vertical_correction_deg.map(f64::to_radians);
         let start_s = run.times_s[0];
         let mut last_snapshot_s = f64::NEG_INFINITY;
         for (i, &frame) in run.frames.iter().enumerate() {
@@ -416,8 +416,8 @@ pub fn record_kitti_run(
                 Error::file(seq_dir, format!("frame {frame} has no scan file any more"))
             })?;
             read_velodyne_bin_into(scan_path, &mut bytes, &mut points_velo)?;
-            if config.vertical_correction {
-                correct_vertical_angle(&mut points_velo, vertical_offset_rad);
+            if let Some(offset_rad) = vertical_offset_rad {
+                correct_vertical_angle(&mut points_velo, offset_rad);
             }
             let t_world_velo = &run.poses_velo[i];
             let points_world_m: Vec<[f32; 3]> = points_velo

@@ -1,6 +1,7 @@
 //! Pipelines: each wires the stages for one CLI command and does nothing else.
 
+pub mod demo;
 pub mod icp_warmup;
 pub mod kitti;
-pub mod loop_closing;
+
 pub mod run2d;

@@ -1,156 +1,20 @@
 //! `gridslam run INPUT --out DIR`: the 2D pipeline. It only wires the stages —
 //! dataset → odometry → matching → graph → maps → outputs — and times each one.
 
-use crate::base::out_dir::OutputDir;
 use crate::base::tum;
 use crate::config::Config;
-use crate::dataset::{self, Dataset2d, DatasetFormat};
+use crate::dataset::Dataset2d;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
+use crate::loop_closing::close_loops_2d;
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::report::{RunReport, StageTimer, write_report};
+pub use crate::outputs::results::SlamRun;
+use crate::outputs::results::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED};
 use crate::outputs::{mapfiles, plot};
-use crate::pipeline::loop_closing::{LoopClosing, close_loops};
-use std::path::{Path, PathBuf};
-
-/// `--format` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum FormatArg {
-    /// ECE 276A course layout (a folder with `data/Encoders{N}.npz`, ...).
-    Ece276a,
-    /// CARMEN log (`.clf`, `.log`, optionally `.bz2` / `.gz`).
-    Carmen,
-}
-
-/// Command-line arguments of `gridslam run`.
-#[derive(clap::Args, Debug)]
-pub struct RunArgs {
-    /// A dataset folder (ECE 276A layout) or a CARMEN log file.
-    pub input: PathBuf,
-    /// Output folder (built under a temporary name, renamed when complete).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Input format; detected from INPUT when omitted.
-    #[arg(long, value_enum)]
-    pub format: Option<FormatArg>,
-    /// ECE 276A: process only dataset N (default: every N found, into DIR/N/).
-    #[arg(long)]
-    pub dataset: Option<u32>,
-    /// TOML file overriding any subset of the defaults (see `gridslam config`).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Write an interactive rerun recording (needs the `rerun` cargo feature).
-    #[arg(long)]
-    pub rerun: Option<PathBuf>,
-}
-
-/// Everything one run produced, as plain data (the demo and the tests read it).
-pub struct SlamRun {
-    pub dataset_name: String,
-    /// Scan time stamps as logged (s): the stamps of every trajectory file.
-    pub times_s: Vec<f64>,
-    /// `T_world_robot` from odometry at every scan.
-    pub odometry: Vec<Rigid2>,
-    /// `T_world_robot` from scan matching at every scan.
-    pub icp: Vec<Rigid2>,
-    /// Valid scan endpoints in the robot frame (m).
-    pub scans_robot: Vec<Vec<Point<2>>>,
-    /// The LiDAR origin in the robot frame (m): where the maps' rays start.
-    pub sensor_robot: Point<2>,
-    /// The back-end's result (`None` when loop closing is off).
-    pub loop_closing: Option<LoopClosing>,
-    pub map_odometry: OccupancyGrid,
-    pub map_icp: OccupancyGrid,
-    pub map_optimized: Option<OccupancyGrid>,
-    /// Kinect frames for the texture stage, when the dataset has images.
-    pub kinect: Option<crate::maps::texture::KinectFrames>,
-    /// The texture stage's map for the best trajectory ([`SlamRun::best`]), once
-    /// [`process_dataset`] has run it (the recorder logs it instead of rebuilding it).
-    pub best_texture: Option<crate::maps::texture::TextureMap>,
-    pub report: RunReport,
-}
-
-impl SlamRun {
-    /// The optimised trajectory, if the back-end ran.
-    pub fn optimized(&self) -> Option<&[Rigid2]> {
-        self.loop_closing.as_ref().map(|l| l.optimized.as_slice())
-    }
-
-    /// The best trajectory and map: optimised when available, else ICP.
-    pub fn best(&self) -> (&'static str, &[Rigid2], &OccupancyGrid) {
-        match (self.optimized(), &self.map_optimized) {
-            (Some(poses), Some(map)) => ("optimized", poses, map),
-            _ => ("icp", &self.icp, &self.map_icp),
-        }
-    }
-}
-
-/// Runs the `run` subcommand.
-pub fn run(args: &RunArgs) -> Result<()> {
-    if args.rerun.is_some() && !cfg!(feature = "rerun") {
-        return Err(Error::msg(
-            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
-        ));
-    }
-    crate::base::out_dir::check_target(&args.out, &[&args.input])?;
-    let config = Config::load(args.config.as_deref())?;
-    let format = match args.format {
-        Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
-        Some(FormatArg::Carmen) => DatasetFormat::Carmen,
-        None => dataset::detect_format(&args.input)?,
-    };
-    let out = OutputDir::create(&args.out, &[&args.input])?;
-    // Finished runs kept for the recording (only with --rerun).
-    let mut recorded: Vec<SlamRun> = Vec::new();
-    match format {
-        DatasetFormat::Carmen => {
-            let mut timer = StageTimer::new();
-            let data = timer.time("load", || {
-                dataset::load_carmen_with(&args.input, &config.dataset)
-            })?;
-            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
-            if args.rerun.is_some() {
-                recorded.push(run);
-            }
-        }
-        DatasetFormat::Ece276a => {
-            let indices = match args.dataset {
-                Some(n) => vec![n],
-                None => dataset::ece276a::find_indices(&args.input)?,
-            };
-            for n in indices {
-                let mut timer = StageTimer::new();
-                let data = timer.time("load", || {
-                    dataset::load_ece276a_with(&args.input, n, &config.dataset)
-                })?;
-                let dir = out.file(&n.to_string());
-                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
-                let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
-                if args.rerun.is_some() {
-                    recorded.push(run);
-                }
-            }
-        }
-    }
-    // Before the output folder is committed: a failed recording fails the run.
-    #[cfg(feature = "rerun")]
-    if let Some(path) = &args.rerun {
-        crate::outputs::recording::record_slam_runs(&recorded, &config, path)?;
-        if !args.quiet {
-            eprintln!("wrote {}", path.display());
-        }
-    }
-    let target = out.commit()?;
-    if !args.quiet {
-        eprintln!("wrote {}", target.display());
-    }
-    Ok(())
-}
+use std::path::Path;
 
 /// Runs every stage on one dataset and writes its outputs into `dir`.
 pub fn process_dataset(
@@ -221,7 +85,7 @@ pub fn slam(
             drop(pose_tx);
             timer.start("graph");
             let loop_closing = match config.loop_closure.enabled {
-                true => Some(close_loops(
+                true => Some(close_loops_2d(
                     &scans_robot,
                     &matched.poses,
                     &odometry,
@@ -353,11 +217,6 @@ pub fn match_scans(
 fn xy(poses: &[Rigid2]) -> Vec<[f64; 2]> {
     poses.iter().map(|p| [p.x(), p.y()]).collect()
 }
-
-/// Colours of the trajectories in every picture.
-pub const COLOUR_ODOMETRY: [u8; 3] = [230, 120, 20];
-pub const COLOUR_ICP: [u8; 3] = [30, 110, 220];
-pub const COLOUR_OPTIMIZED: [u8; 3] = [20, 160, 60];
 
 /// The texture stage: `texture_{odometry,icp,optimized}.png`, each masked by its own map's
 /// free space; returns the best trajectory's texture (the last one built, as the optimised

@@ -29,7 +29,6 @@
 //! - Time: each stream samples the true motion at its own jittered times (±1–2 ms); stamps are
 //!   unix seconds `start_unix_s + t`.
 
-pub mod demo;
 pub mod groundtruth;
 pub mod kinect;
 pub mod motion;

@@ -476,6 +476,7 @@ fn factor_panel(
 
 #[cfg(test)]
 mod tests {
+    use super::symbolic::*;
     use super::*;
 
     /// Dense SPD reference: a random-ish sparse block matrix, solved both ways.

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 /// Loop-closure candidate search settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
-pub struct LoopClosureConfig {
+pub struct CandidateConfig {
     /// Fixed-interval candidates every this many poses (0 = off).
     pub interval: usize,
     /// Proximity candidates: positions closer than this (m).
@@ -26,7 +26,7 @@ pub struct LoopClosureConfig {
     pub max_per_pose: usize,
 }
 
-impl Default for LoopClosureConfig {
+impl Default for CandidateConfig {
     fn default() -> Self {
         Self {
             interval: 0,
@@ -120,7 +120,7 @@ pub fn proximity_candidates<const D: usize>(
 /// pose, then distance, then older pose.
 pub fn loop_closure_candidates<const D: usize>(
     positions: &[Point<D>],
-    config: &LoopClosureConfig,
+    config: &CandidateConfig,
 ) -> Vec<Candidate> {
     let mut all = fixed_interval_candidates(positions, config.interval);
     let proximity = proximity_candidates(
@@ -189,7 +189,7 @@ mod tests {
 
     #[test]
     fn merged_candidates_are_sorted_and_unique() {
-        let config = LoopClosureConfig {
+        let config = CandidateConfig {
             interval: 100,
             radius_m: 0.7,
             min_index_gap: 10,

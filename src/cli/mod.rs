@@ -1,0 +1,58 @@
+//! The `gridslam` command line: one file of argument parsing and glue per subcommand, each
+//! calling the library.
+
+pub mod kitti;
+pub mod posegraph;
+pub mod run;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "gridslam",
+    version,
+    about = "2D occupancy-grid LiDAR SLAM (and a 3D KITTI mode)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
+    Run(run::RunArgs),
+    /// Print the default configuration (TOML, documented).
+    Config,
+    /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
+    Kitti(kitti::KittiArgs),
+    /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
+    Icp(crate::pipeline::icp_warmup::IcpArgs),
+    /// Score a run: relations metric, ATE/RPE, map IoU, KITTI metric.
+    Eval(crate::eval::EvalArgs),
+    /// Optimise a g2o pose graph (SE(2) or SE(3)).
+    Posegraph(posegraph::PosegraphArgs),
+    /// Write a simulated ECE 276A dataset with ground truth.
+    Simulate(crate::sim::SimulateArgs),
+    /// Simulate a dataset, run 2D SLAM on it and score the result against the ground truth.
+    Demo(crate::pipeline::demo::DemoArgs),
+}
+
+/// Parses the command line, runs the command, and exits 1 with one line on stderr on error.
+pub fn main() {
+    let cli = Cli::parse();
+    let result: crate::Result<()> = match &cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Config => crate::config::run_config(),
+        Command::Kitti(args) => kitti::run_kitti(args),
+        Command::Icp(args) => crate::pipeline::icp_warmup::run_icp(args),
+        Command::Eval(args) => crate::eval::run_eval(args),
+        Command::Posegraph(args) => posegraph::run_posegraph(args),
+        Command::Simulate(args) => crate::sim::run_simulate(args),
+        Command::Demo(args) => crate::pipeline::demo::run_demo(args),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,106 @@
+//! `gridslam run INPUT --out DIR`: arguments and glue; the stages are wired in
+//! [`crate::pipeline::run2d`].
+
+use crate::base::out_dir::{OutputDir, check_target};
+use crate::config::Config;
+use crate::dataset::{self, DatasetFormat};
+use crate::error::{Error, Result};
+use crate::outputs::report::StageTimer;
+use crate::pipeline::run2d::{SlamRun, process_dataset};
+use std::path::PathBuf;
+
+/// `--format` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    /// ECE 276A course layout (a folder with `data/Encoders{N}.npz`, ...).
+    Ece276a,
+    /// CARMEN log (`.clf`, `.log`, optionally `.bz2` / `.gz`).
+    Carmen,
+}
+
+/// Command-line arguments of `gridslam run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// A dataset folder (ECE 276A layout) or a CARMEN log file.
+    pub input: PathBuf,
+    /// Output folder (built under a temporary name, renamed when complete).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Input format; detected from INPUT when omitted.
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
+    /// ECE 276A: process only dataset N (default: every N found, into DIR/N/).
+    #[arg(long)]
+    pub dataset: Option<u32>,
+    /// TOML file overriding any subset of the defaults (see `gridslam config`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Write an interactive rerun recording (needs the `rerun` cargo feature).
+    #[arg(long)]
+    pub rerun: Option<PathBuf>,
+}
+
+/// Runs the `run` subcommand.
+pub fn run(args: &RunArgs) -> Result<()> {
+    if args.rerun.is_some() && !cfg!(feature = "rerun") {
+        return Err(Error::msg(
+            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
+        ));
+    }
+    check_target(&args.out, &[&args.input])?;
+    let config = Config::load(args.config.as_deref())?;
+    let format = match args.format {
+        Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
+        Some(FormatArg::Carmen) => DatasetFormat::Carmen,
+        None => dataset::detect_format(&args.input)?,
+    };
+    let out = OutputDir::create(&args.out, &[&args.input])?;
+    // Finished runs kept for the recording (only with --rerun).
+    let mut recorded: Vec<SlamRun> = Vec::new();
+    match format {
+        DatasetFormat::Carmen => {
+            let mut timer = StageTimer::new();
+            let data = timer.time("load", || {
+                dataset::load_carmen_with(&args.input, &config.dataset)
+            })?;
+            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+            if args.rerun.is_some() {
+                recorded.push(run);
+            }
+        }
+        DatasetFormat::Ece276a => {
+            let indices = match args.dataset {
+                Some(n) => vec![n],
+                None => dataset::ece276a::find_indices(&args.input)?,
+            };
+            for n in indices {
+                let mut timer = StageTimer::new();
+                let data = timer.time("load", || {
+                    dataset::load_ece276a_with(&args.input, n, &config.dataset)
+                })?;
+                let dir = out.file(&n.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+                let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
+                if args.rerun.is_some() {
+                    recorded.push(run);
+                }
+            }
+        }
+    }
+    // Before the output folder is committed: a failed recording fails the run.
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        crate::outputs::recording::record_slam_runs(&recorded, &config.mapping, path)?;
+        if !args.quiet {
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    let target = out.commit()?;
+    if !args.quiet {
+        eprintln!("wrote {}", target.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,254 @@
+//! Loop closing, generic over the dimension (`const D` with its pose group): the one
+//! implementation the 2D run and KITTI share.
+//!
+//! The caller builds the pose graph's nodes and odometry chain ([`odometry_chain`]) and says
+//! which nodes are *places* with scans ([`Places`]). Each round then proposes candidates
+//! between places (fixed-interval and proximity, [`candidates`]), verifies each by ICP
+//! ([`verify`]: an optional coarse stage, a fine stage, the acceptance gate), adds the accepted
+//! ones as Cauchy-kernel edges, and optimises (first with a widened kernel, then the
+//! configured one). The result is plain data: the graph, every attempt, one report.
+
+pub mod candidates;
+pub mod config;
+pub mod keyframe_graph;
+pub mod places;
+pub mod verify;
+
+pub use candidates::{Candidate, CandidateKind};
+pub use config::{
+    CandidateConfig, EdgeConfig, GateConfig, KeyframeConfig, LoopClosureConfig, VerificationConfig,
+};
+pub use keyframe_graph::{LoopClosing, close_loops_2d};
+pub use places::{KeyframeScan, KeyframeScans, KeyframeSelector, Places};
+pub use verify::{Verification, verify};
+
+use crate::error::Result;
+use crate::geometry::Rigid;
+use crate::graph::{Edge, Kernel, OptimizeReport, PoseGraph, PoseGroup, optimize};
+use crate::matching::KdTarget;
+use serde::Serialize;
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+/// Counts of one kind of loop closure.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ClosureCounts {
+    pub tried: usize,
+    pub accepted: usize,
+    pub rejected: usize,
+}
+
+impl ClosureCounts {
+    fn add(&mut self, accepted: bool) {
+        self.tried += 1;
+        if accepted {
+            self.accepted += 1;
+        } else {
+            self.rejected += 1;
+        }
+    }
+}
+
+/// What loop closing did (`report.json`'s `loop_closures` / `loop_closure`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct LoopClosureReport {
+    /// Places (keyframes) with scans.
+    pub keyframes: usize,
+    pub tried: usize,
+    pub accepted: usize,
+    pub rejected: usize,
+    pub fixed_interval: ClosureCounts,
+    pub proximity: ClosureCounts,
+    /// g2o χ² of the graph (all verified edges) at the input estimate, and after optimising.
+    pub chi2_before: f64,
+    pub chi2_after: f64,
+    /// The last optimisation, when any closure was accepted.
+    pub optimizer: Option<OptimizeReport>,
+    pub optimization_seconds: f64,
+    pub seconds: f64,
+}
+
+/// One verified candidate, accepted or not.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ClosureAttempt {
+    /// The run's pose indices (2D: scans; KITTI: frames) of the older and newer place.
+    pub older: usize,
+    pub newer: usize,
+    pub kind: CandidateKind,
+    pub inlier_fraction: f64,
+    pub inlier_rmse_m: f64,
+    /// How far the registration moved the prior (m).
+    pub correction_m: f64,
+    pub accepted: bool,
+}
+
+/// The back-end's output.
+pub struct ClosedLoops<G: PoseGroup> {
+    /// The final graph (nodes optimised when any closure was accepted).
+    pub graph: PoseGraph<G>,
+    pub attempts: Vec<ClosureAttempt>,
+    pub report: LoopClosureReport,
+}
+
+/// The graph over `nodes` with one edge between consecutive nodes, each measuring the
+/// nodes' relative pose with the configured chain standard deviations.
+pub fn odometry_chain<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
+    nodes: &[Rigid<D>],
+    edges: &EdgeConfig,
+) -> PoseGraph<G> {
+    let mut graph = PoseGraph::<G>::new();
+    for pose in nodes {
+        graph.add_pose(*pose);
+    }
+    let information = G::isotropic_information(edges.odometry_sigma_m, edges.odometry_sigma_rad);
+    for k in 1..nodes.len() {
+        let measurement = nodes[k - 1].between(&nodes[k]);
+        graph.add_edge(Edge::new(k - 1, k, measurement, information));
+    }
+    graph
+}
+
+/// Adds ICP-verified closures between `places` to `graph` (its nodes and chain built by the
+/// caller; every edge added from here on is a closure) and optimises, round by round.
+pub fn close_loops<G, P, const D: usize>(
+    mut graph: PoseGraph<G>,
+    places: &P,
+    config: &LoopClosureConfig,
+) -> Result<ClosedLoops<G>>
+where
+    G: PoseGroup<Pose = Rigid<D>>,
+    P: Places<D>,
+{
+    let started = Instant::now();
+    let first_closure_edge = graph.edges.len();
+    let edges = &config.edges;
+    let closure_information =
+        G::isotropic_information(edges.closure_sigma_m, edges.closure_sigma_rad);
+    let kernel = Kernel::Cauchy {
+        scale: edges.closure_kernel_width,
+    };
+    let mut report = LoopClosureReport {
+        keyframes: places.len(),
+        ..LoopClosureReport::default()
+    };
+    let mut attempts = Vec::new();
+    let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut chi2_before = None;
+    for _ in 0..config.rounds.max(1) {
+        let positions: Vec<_> = (0..places.len())
+            .map(|p| graph.poses[places.node(p)].translation)
+            .collect();
+        let candidates: Vec<Candidate> =
+            candidates::loop_closure_candidates(&positions, &config.candidates)
+                .into_iter()
+                .filter(|c| {
+                    c.kind == CandidateKind::Interval
+                        || c.newer % config.proximity_stride.max(1) == 0
+                })
+                .filter(|c| tried.insert((c.older, c.newer)))
+                .collect();
+        if candidates.is_empty() {
+            break;
+        }
+        let verified = verify_all(places, &graph.poses, &candidates, config);
+        for (candidate, result) in candidates.iter().zip(&verified) {
+            match candidate.kind {
+                CandidateKind::Interval => report.fixed_interval.add(result.accepted),
+                CandidateKind::Proximity => report.proximity.add(result.accepted),
+            }
+            attempts.push(ClosureAttempt {
+                older: places.pose_index(candidate.older),
+                newer: places.pose_index(candidate.newer),
+                kind: candidate.kind,
+                inlier_fraction: result.inlier_fraction,
+                inlier_rmse_m: result.inlier_rmse_m,
+                correction_m: result.correction_m,
+                accepted: result.accepted,
+            });
+            if result.accepted {
+                let (from, to) = (places.node(candidate.older), places.node(candidate.newer));
+                let mut edge = Edge::new(from, to, result.t_older_newer, closure_information);
+                edge.kernel = Some(kernel);
+                graph.add_edge(edge);
+            }
+        }
+        if chi2_before.is_none() {
+            // χ² at the input estimate, over the graph as first verified.
+            chi2_before = Some(graph.chi2());
+        }
+        if graph.edges.len() == first_closure_edge {
+            // Nothing accepted: the chain alone is already at its optimum.
+            continue;
+        }
+        let t0 = Instant::now();
+        if edges.closure_kernel_widening > 1.0 {
+            let wide = edges.closure_kernel_width * edges.closure_kernel_widening;
+            set_cauchy_width(&mut graph.edges[first_closure_edge..], wide);
+            optimize(&mut graph, &config.optimizer)?;
+            set_cauchy_width(
+                &mut graph.edges[first_closure_edge..],
+                edges.closure_kernel_width,
+            );
+        }
+        report.optimizer = Some(optimize(&mut graph, &config.optimizer)?);
+        report.optimization_seconds += t0.elapsed().as_secs_f64();
+    }
+    let all = [report.fixed_interval, report.proximity];
+    report.tried = all.iter().map(|c| c.tried).sum();
+    report.accepted = all.iter().map(|c| c.accepted).sum();
+    report.rejected = all.iter().map(|c| c.rejected).sum();
+    report.chi2_before = chi2_before.unwrap_or(0.0);
+    report.chi2_after = graph.chi2();
+    report.seconds = started.elapsed().as_secs_f64();
+    Ok(ClosedLoops {
+        graph,
+        attempts,
+        report,
+    })
+}
+
+/// Gives every edge in `edges` a Cauchy kernel of this width.
+fn set_cauchy_width<G: PoseGroup>(edges: &mut [Edge<G>], width: f64) {
+    for edge in edges {
+        edge.kernel = Some(Kernel::Cauchy { scale: width });
+    }
+}
+
+/// Verifies candidates on two threads; results keep the candidates' order, so the outcome
+/// does not depend on scheduling. Each target is built once per round, however many
+/// candidates share it.
+fn verify_all<P: Places<D>, const D: usize>(
+    places: &P,
+    nodes: &[Rigid<D>],
+    candidates: &[Candidate],
+    config: &LoopClosureConfig,
+) -> Vec<Verification<D>> {
+    let centers: Vec<usize> = candidates
+        .iter()
+        .map(|c| c.older)
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let targets: Vec<KdTarget<D>> =
+        in_two_halves(&centers, |&c| KdTarget::new(places.target(c, nodes)));
+    let verify_one = |c: &Candidate| {
+        let target = &targets[centers
+            .binary_search(&c.older)
+            .expect("every centre has a target")];
+        let source = places.source(c.newer, nodes);
+        let prior = nodes[places.node(c.older)].between(&nodes[places.node(c.newer)]);
+        verify(&source, target, &prior, &config.verification, &config.gate)
+    };
+    in_two_halves(candidates, verify_one)
+}
+
+/// `items.iter().map(f)` with the second half on another thread, results in input order.
+fn in_two_halves<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let (first, second) = items.split_at(items.len().div_ceil(2));
+    std::thread::scope(|s| {
+        let other = s.spawn(|| second.iter().map(&f).collect::<Vec<_>>());
+        let mut out: Vec<R> = first.iter().map(&f).collect();
+        out.extend(other.join().expect("worker thread panicked"));
+        out
+    })
+}
