@@ -4,8 +4,8 @@
 mod common;
 
 use common::real_data;
-use gridslam::graph::g2o::{AnyG2o, read_g2o_any};
 use gridslam::graph::chordal::Chordal;
+use gridslam::graph::g2o::{AnyG2o, read_g2o_any};
 use gridslam::graph::{Cost, Method, OptimizerConfig, optimize};
 
 /// Optimises `file` and returns (SE-Sync objective F, g2o χ²) at the result.

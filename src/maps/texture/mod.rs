@@ -17,153 +17,18 @@
 //! Texture PNGs are RGBA, north up (image row 0 = the grid's top row); alpha 255 marks a
 //! textured cell, alpha 0 an untextured or masked one.
 
-use crate::dataset::ece276a::{Kinect, disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result};
 use crate::geometry::Rigid2;
 use crate::maps::occupancy::{CellState, OccupancyGrid};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// Image width of both Kinect streams (pixels).
-pub const KINECT_WIDTH: usize = 640;
-/// Image height of both Kinect streams (pixels).
-pub const KINECT_HEIGHT: usize = 480;
-/// The disparity value the simulator writes for "no measurement" (the Kinect's 2047 code); it
-/// maps to a negative `dd` and so to no point.
-pub const INVALID_DISPARITY: u16 = 2047;
+mod compare;
+mod kinect;
 
-/// The course's Kinect calibration (DATASETS.md §1). `Default` holds the course values.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
-#[serde(default, deny_unknown_fields)]
-pub struct KinectCalibration {
-    /// Depth camera position in the body frame (m).
-    pub position_body_m: [f64; 3],
-    /// Camera roll about body x (rad).
-    pub roll_rad: f64,
-    /// Camera pitch about body y (rad); positive looks down.
-    pub pitch_rad: f64,
-    /// Camera yaw about body z (rad).
-    pub yaw_rad: f64,
-    /// Depth camera focal length along columns (pixels).
-    pub fx_px: f64,
-    /// Depth camera focal length along rows (pixels).
-    pub fy_px: f64,
-    /// Depth camera principal point, column (pixels).
-    pub cu_px: f64,
-    /// Depth camera principal point, row (pixels).
-    pub cv_px: f64,
-    /// `dd = disparity_scale·d + disparity_offset`: the scale.
-    pub disparity_scale: f64,
-    /// ... and the offset.
-    pub disparity_offset: f64,
-    /// `depth = depth_numerator_m / dd` (m).
-    pub depth_numerator_m: f64,
-    /// RGB mapping `rgb_i = (a·i + b_i − c·dd)/s`, `rgb_j = (a·j + b_j)/s`: coefficient a.
-    pub rgb_a: f64,
-    /// Coefficient b_i.
-    pub rgb_b_i: f64,
-    /// Coefficient c.
-    pub rgb_c: f64,
-    /// Coefficient b_j.
-    pub rgb_b_j: f64,
-    /// Divisor s.
-    pub rgb_s: f64,
-}
-
-impl Default for KinectCalibration {
-    fn default() -> Self {
-        Self {
-            position_body_m: [0.18, 0.005, 0.36],
-            roll_rad: 0.0,
-            pitch_rad: 0.36,
-            yaw_rad: 0.021,
-            fx_px: 585.05108211,
-            fy_px: 585.05108211,
-            cu_px: 315.83800193,
-            cv_px: 242.94140713,
-            disparity_scale: -0.00304,
-            disparity_offset: 3.31,
-            depth_numerator_m: 1.03,
-            rgb_a: 526.37,
-            rgb_b_i: 19276.0,
-            rgb_c: 7877.07,
-            rgb_b_j: 16662.0,
-            rgb_s: 585.051,
-        }
-    }
-}
-
-/// The RGB camera implied by the course's RGB-pixel mapping: a pinhole with the depth camera's
-/// orientation, displaced by `baseline_m` along the depth camera's optical x axis.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RgbCamera {
-    pub fx_px: f64,
-    pub fy_px: f64,
-    pub cu_px: f64,
-    pub cv_px: f64,
-    /// Offset along the depth camera's optical x axis (m).
-    pub baseline_m: f64,
-}
-
-impl KinectCalibration {
-    /// `R_body_optical`: rotates depth-camera optical coordinates into the body frame
-    /// (`Rz(yaw)·Ry(pitch)·Rx(roll)` after the optical → body axes swap).
-    pub fn rotation_body_optical(&self) -> Matrix3<f64> {
-        let (sr, cr) = self.roll_rad.sin_cos();
-        let (sp, cp) = self.pitch_rad.sin_cos();
-        let (sy, cy) = self.yaw_rad.sin_cos();
-        let rz = Matrix3::new(cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0);
-        let ry = Matrix3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
-        let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, cr, -sr, 0.0, sr, cr);
-        // Optical (x right, y down, z forward) → body axes (x forward, y left, z up).
-        let axes = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-        rz * ry * rx * axes
-    }
-
-    pub fn position_body(&self) -> Vector3<f64> {
-        Vector3::from(self.position_body_m)
-    }
-
-    /// `dd` of a raw disparity value.
-    pub fn dd(&self, disparity: u16) -> f64 {
-        self.disparity_scale * disparity as f64 + self.disparity_offset
-    }
-
-    /// Optical depth (m) of a raw disparity value; `None` when `dd ≤ 0` (no measurement).
-    pub fn depth_m(&self, disparity: u16) -> Option<f64> {
-        let dd = self.dd(disparity);
-        (dd > 0.0).then(|| self.depth_numerator_m / dd)
-    }
-
-    /// The (real-valued) disparity that yields optical depth `depth_m`: the inverse of
-    /// [`KinectCalibration::depth_m`].
-    pub fn disparity_of_depth(&self, depth_m: f64) -> f64 {
-        (self.depth_numerator_m / depth_m - self.disparity_offset) / self.disparity_scale
-    }
-
-    /// The RGB pixel (column, row), unrounded, of depth pixel (i = column, j = row) with `dd`.
-    pub fn rgb_pixel(&self, i: f64, j: f64, dd: f64) -> (f64, f64) {
-        (
-            (self.rgb_a * i + self.rgb_b_i - self.rgb_c * dd) / self.rgb_s,
-            (self.rgb_a * j + self.rgb_b_j) / self.rgb_s,
-        )
-    }
-
-    /// The pinhole RGB camera equivalent to [`KinectCalibration::rgb_pixel`]:
-    /// substituting `i = fx·X/Z + cu` and `dd = k/Z` gives
-    /// `rgb_i = (a/s)·fx·(X − b)/Z + (a·cu + b_i)/s` with `b = c·k/(a·fx)`.
-    pub fn rgb_camera(&self) -> RgbCamera {
-        let scale = self.rgb_a / self.rgb_s;
-        RgbCamera {
-            fx_px: scale * self.fx_px,
-            fy_px: scale * self.fy_px,
-            cu_px: (self.rgb_a * self.cu_px + self.rgb_b_i) / self.rgb_s,
-            cv_px: (self.rgb_a * self.cv_px + self.rgb_b_j) / self.rgb_s,
-            baseline_m: self.rgb_c * self.depth_numerator_m / (self.rgb_a * self.fx_px),
-        }
-    }
-}
+pub use compare::{TextureComparison, compare_textures, texture_error};
+pub use kinect::*;
 
 /// Settings of the texture stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
@@ -200,84 +65,6 @@ impl Default for TextureConfig {
             max_pair_dt_s: 0.05,
             calibration: KinectCalibration::default(),
         }
-    }
-}
-
-/// One image file and its time stamp.
-#[derive(Clone, Debug, PartialEq)]
-pub struct KinectFrame {
-    /// Unix seconds.
-    pub time_s: f64,
-    pub path: PathBuf,
-}
-
-/// The Kinect image streams of one recording.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct KinectFrames {
-    /// Disparity PNGs in time order.
-    pub disparity: Vec<KinectFrame>,
-    /// RGB PNGs in time order.
-    pub rgb: Vec<KinectFrame>,
-}
-
-impl KinectFrames {
-    /// The frames of the course layout: frame k (from 1) of each stream has time stamp
-    /// `k − 1` of `Kinect{N}.npz`. Files are not opened here.
-    pub fn course_layout(root: &Path, index: u32, kinect: &Kinect) -> KinectFrames {
-        let frames = |times: &[f64], path: &dyn Fn(usize) -> PathBuf| {
-            times
-                .iter()
-                .enumerate()
-                .map(|(k, &time_s)| KinectFrame {
-                    time_s,
-                    path: path(k + 1),
-                })
-                .collect()
-        };
-        KinectFrames {
-            disparity: frames(&kinect.disparity_time_stamps, &|k| {
-                disparity_png_path(root, index, k)
-            }),
-            rgb: frames(&kinect.rgb_time_stamps, &|k| rgb_png_path(root, index, k)),
-        }
-    }
-
-    /// The frames of a loaded 2D dataset's Kinect streams (`crate::dataset::KinectFrames`,
-    /// the course layout).
-    pub fn from_dataset(frames: &crate::dataset::KinectFrames) -> KinectFrames {
-        let kinect = Kinect {
-            disparity_time_stamps: frames.disparity_time_stamps.clone(),
-            rgb_time_stamps: frames.rgb_time_stamps.clone(),
-        };
-        Self::course_layout(&frames.root, frames.index, &kinect)
-    }
-
-    /// The frames if the recording has images: `None` when there are no Kinect time stamps or
-    /// the `dataRGBD/Disparity{N}` or `dataRGBD/RGB{N}` folder is absent (the caller prints a
-    /// notice and skips texture mapping).
-    pub fn discover(root: &Path, index: u32, kinect: Option<&Kinect>) -> Option<KinectFrames> {
-        let kinect = kinect?;
-        let has_dirs = root.join(format!("dataRGBD/Disparity{index}")).is_dir()
-            && root.join(format!("dataRGBD/RGB{index}")).is_dir();
-        (has_dirs && !kinect.disparity_time_stamps.is_empty() && !kinect.rgb_time_stamps.is_empty())
-            .then(|| Self::course_layout(root, index, kinect))
-    }
-
-    /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame).
-    pub fn nearest_rgb(&self, time_s: f64) -> Option<usize> {
-        if self.rgb.is_empty() {
-            return None;
-        }
-        let after = self.rgb.partition_point(|f| f.time_s < time_s);
-        let candidates = [
-            after.checked_sub(1),
-            (after < self.rgb.len()).then_some(after),
-        ];
-        candidates.into_iter().flatten().min_by(|&a, &b| {
-            let da = (self.rgb[a].time_s - time_s).abs();
-            let db = (self.rgb[b].time_s - time_s).abs();
-            da.total_cmp(&db).then(a.cmp(&b))
-        })
     }
 }
 
@@ -389,58 +176,6 @@ impl TextureMap {
     pub fn textured_cells(&self) -> usize {
         self.count.iter().filter(|&&n| n > 0).count()
     }
-}
-
-/// Reads a disparity PNG: 640×480, 16-bit grayscale; row-major values.
-pub fn read_disparity_png(path: &Path) -> Result<Vec<u16>> {
-    let img = open_png(path)?;
-    check_size(path, &img)?;
-    match img {
-        image::DynamicImage::ImageLuma16(buf) => Ok(buf.into_raw()),
-        other => Err(Error::file(
-            path,
-            format!(
-                "disparity image must be 16-bit grayscale, found {:?}",
-                other.color()
-            ),
-        )),
-    }
-}
-
-/// Reads an RGB PNG: 640×480, 8-bit RGB (an alpha channel is dropped); row-major RGB bytes.
-pub fn read_rgb_png(path: &Path) -> Result<Vec<u8>> {
-    let img = open_png(path)?;
-    check_size(path, &img)?;
-    match img {
-        image::DynamicImage::ImageRgb8(buf) => Ok(buf.into_raw()),
-        image::DynamicImage::ImageRgba8(buf) => {
-            Ok(image::DynamicImage::ImageRgba8(buf).to_rgb8().into_raw())
-        }
-        other => Err(Error::file(
-            path,
-            format!("RGB image must be 8-bit RGB, found {:?}", other.color()),
-        )),
-    }
-}
-
-fn open_png(path: &Path) -> Result<image::DynamicImage> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-        .map_err(|e| Error::file(path, format!("not a readable PNG: {e}")))
-}
-
-fn check_size(path: &Path, img: &image::DynamicImage) -> Result<()> {
-    if img.width() as usize != KINECT_WIDTH || img.height() as usize != KINECT_HEIGHT {
-        return Err(Error::file(
-            path,
-            format!(
-                "expected a {KINECT_WIDTH}×{KINECT_HEIGHT} image, found {}×{}",
-                img.width(),
-                img.height()
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// Per-pixel ray directions of the depth camera in the body frame, for `Z = 1`.
@@ -666,104 +401,6 @@ pub fn read_texture_png(path: &Path, geometry: GridGeometry) -> Result<TextureMa
     Ok(map)
 }
 
-/// The result of comparing a texture with a reference.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct TextureComparison {
-    /// Mean over compared cells and the three channels of |produced − reference| (0–255).
-    pub mean_abs_rgb_error: f64,
-    /// Cells textured in both (the produced cell's centre looked up in the reference).
-    pub cells_compared: usize,
-    /// Textured cells of the produced map.
-    pub produced_cells: usize,
-}
-
-/// Compares `produced` with `reference` (both grids in the same world frame): every textured
-/// produced cell against the reference resampled onto it, i.e. the area-weighted mean of the
-/// reference cells its square overlaps (so a sub-cell offset between the grids does not count
-/// as error). Cells whose square touches an untextured or outside reference cell are left out.
-pub fn compare_textures(produced: &TextureMap, reference: &TextureMap) -> TextureComparison {
-    let g = produced.geometry;
-    let (mut sum, mut compared, mut produced_cells) = (0.0f64, 0usize, 0usize);
-    for row in 0..g.height {
-        for col in 0..g.width {
-            let Some(c) = produced.color(col, row) else {
-                continue;
-            };
-            produced_cells += 1;
-            let x0 = g.origin_m[0] + col as f64 * g.resolution_m;
-            let y0 = g.origin_m[1] + row as f64 * g.resolution_m;
-            if let Some(r) = reference.box_mean(x0, y0, x0 + g.resolution_m, y0 + g.resolution_m) {
-                sum += (0..3).map(|k| (c[k] as f64 - r[k]).abs()).sum::<f64>();
-                compared += 1;
-            }
-        }
-    }
-    TextureComparison {
-        mean_abs_rgb_error: if compared > 0 {
-            sum / (3 * compared) as f64
-        } else {
-            f64::NAN
-        },
-        cells_compared: compared,
-        produced_cells,
-    }
-}
-
-impl TextureMap {
-    /// Area-weighted mean colour over the world box [x0, x1) × [y0, y1); `None` if any cell it
-    /// overlaps is untextured or outside the grid.
-    pub fn box_mean(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> Option<[f64; 3]> {
-        let g = self.geometry;
-        let to_cells = |a: f64, origin: f64| (a - origin) / g.resolution_m;
-        let (u0, u1) = (to_cells(x0, g.origin_m[0]), to_cells(x1, g.origin_m[0]));
-        let (v0, v1) = (to_cells(y0, g.origin_m[1]), to_cells(y1, g.origin_m[1]));
-        if u0 < 0.0 || v0 < 0.0 || u1 > g.width as f64 || v1 > g.height as f64 {
-            return None;
-        }
-        let mut acc = [0.0f64; 3];
-        let mut area = 0.0;
-        let (c_first, c_last) = (u0.floor() as usize, (u1.ceil() as usize).min(g.width));
-        let (r_first, r_last) = (v0.floor() as usize, (v1.ceil() as usize).min(g.height));
-        for r in r_first..r_last {
-            let wy = (v1.min(r as f64 + 1.0) - v0.max(r as f64)).max(0.0);
-            for c in c_first..c_last {
-                let wx = (u1.min(c as f64 + 1.0) - u0.max(c as f64)).max(0.0);
-                let w = wx * wy;
-                if w <= 1e-9 {
-                    continue;
-                }
-                let color = self.color(c, r)?;
-                for k in 0..3 {
-                    acc[k] += w * color[k] as f64;
-                }
-                area += w;
-            }
-        }
-        (area > 0.0).then(|| acc.map(|a| a / area))
-    }
-}
-
-/// Texture colour error (mean absolute RGB error, 0–255, see [`compare_textures`]) of the
-/// texture PNG at `produced_png` on `produced_geometry` against a reference texture PNG on
-/// `reference_geometry`. An error when no cell is textured in both.
-pub fn texture_error(
-    produced_png: &Path,
-    produced_geometry: GridGeometry,
-    reference_png: &Path,
-    reference_geometry: GridGeometry,
-) -> Result<f64> {
-    let produced = read_texture_png(produced_png, produced_geometry)?;
-    let reference = read_texture_png(reference_png, reference_geometry)?;
-    let cmp = compare_textures(&produced, &reference);
-    if cmp.cells_compared == 0 {
-        return Err(Error::file(
-            produced_png,
-            "no cell is textured in both this texture and the reference",
-        ));
-    }
-    Ok(cmp.mean_abs_rgb_error)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -819,7 +456,7 @@ mod tests {
     fn nearest_rgb_pairing() {
         let frame = |t: f64| KinectFrame {
             time_s: t,
-            path: PathBuf::new(),
+            path: std::path::PathBuf::new(),
         };
         let frames = KinectFrames {
             disparity: vec![],
