@@ -205,17 +205,22 @@ fn icp_rerun_replaces_its_own_output_and_says_so() {
     assert_eq!(snapshot(&out), before);
 }
 
+/// `gridslam run` on the Intel log into `out`, to completion.
+fn run_intel(out: &Path) -> Output {
+    gridslam()
+        .arg("run")
+        .arg(intel())
+        .args(["--quiet", "--out"])
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn sigint_leaves_no_partial_folder_and_keeps_the_earlier_output() {
     let base = tempfile::tempdir().unwrap();
     let out = base.path().join("intel");
-    let first = gridslam()
-        .arg("run")
-        .arg(intel())
-        .args(["--quiet", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let first = run_intel(&out);
     assert!(first.status.success(), "{first:?}");
     let earlier = snapshot(&out);
     assert!(earlier.contains_key(Path::new("map_optimized.png")));
@@ -258,13 +263,7 @@ fn sigint_leaves_no_partial_folder_and_keeps_the_earlier_output() {
     assert_eq!(snapshot(&out), earlier, "the earlier output changed");
 
     // A run that is left to finish replaces the earlier output (same bytes: deterministic).
-    let again = gridslam()
-        .arg("run")
-        .arg(intel())
-        .args(["--quiet", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let again = run_intel(&out);
     assert!(again.status.success(), "{again:?}");
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(

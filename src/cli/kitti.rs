@@ -45,11 +45,7 @@ pub struct KittiArgs {
 }
 
 pub fn run_kitti(args: &KittiArgs) -> Result<()> {
-    if args.rerun.is_some() && !cfg!(feature = "rerun") {
-        return Err(Error::msg(
-            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
-        ));
-    }
+    super::check_rerun_flag(args.rerun.as_deref())?;
     if let Some(out) = &args.out {
         let mut inputs = vec![args.seq_dir.as_path()];
         inputs.extend(args.gt.as_deref());

@@ -38,6 +38,16 @@ enum Command {
     Demo(crate::pipeline::demo::DemoArgs),
 }
 
+/// `--rerun` is refused in one line when the `rerun` feature is not compiled in.
+fn check_rerun_flag(rerun: Option<&std::path::Path>) -> crate::Result<()> {
+    if rerun.is_some() && !cfg!(feature = "rerun") {
+        return Err(crate::Error::msg(
+            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
+        ));
+    }
+    Ok(())
+}
+
 /// Parses the command line, runs the command, and exits 1 with one line on stderr on error.
 pub fn main() {
     let cli = Cli::parse();

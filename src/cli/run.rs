@@ -45,11 +45,7 @@ pub struct RunArgs {
 
 /// Runs the `run` subcommand.
 pub fn run(args: &RunArgs) -> Result<()> {
-    if args.rerun.is_some() && !cfg!(feature = "rerun") {
-        return Err(Error::msg(
-            "--rerun needs the rerun feature: build with `cargo build --release --features rerun`",
-        ));
-    }
+    super::check_rerun_flag(args.rerun.as_deref())?;
     check_target(&args.out, &[&args.input])?;
     let config = Config::load(args.config.as_deref())?;
     let format = match args.format {

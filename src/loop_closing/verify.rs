@@ -100,14 +100,20 @@ mod tests {
         points
     }
 
-    #[test]
-    fn a_known_offset_is_recovered_and_accepted() {
+    /// The room (target), the room as seen from a known pose `truth` (source), and `truth`.
+    fn room_seen_from_offset() -> (Vec<Point<2>>, Vec<Point<2>>, Rigid2) {
         let target_points = room();
         let truth = Rigid2::from_xy_yaw(0.15, -0.1, 0.04);
-        let source: Vec<Point<2>> = target_points
+        let source = target_points
             .iter()
             .map(|p| truth.inverse().transform_point(p))
             .collect();
+        (target_points, source, truth)
+    }
+
+    #[test]
+    fn a_known_offset_is_recovered_and_accepted() {
+        let (target_points, source, truth) = room_seen_from_offset();
         let target = KdTarget::new(target_points);
         let result = verify(
             &source,
@@ -126,12 +132,7 @@ mod tests {
 
     #[test]
     fn the_gate_rejects_a_correction_beyond_its_bound() {
-        let target_points = room();
-        let truth = Rigid2::from_xy_yaw(0.15, -0.1, 0.04);
-        let source: Vec<Point<2>> = target_points
-            .iter()
-            .map(|p| truth.inverse().transform_point(p))
-            .collect();
+        let (target_points, source, truth) = room_seen_from_offset();
         let gate = GateConfig {
             max_correction_m: 0.1,
             ..GateConfig::default()

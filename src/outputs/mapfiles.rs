@@ -135,27 +135,9 @@ pub(crate) fn put_pixel_clipped(image: &mut RgbImage, p: [i64; 2], colour: [u8; 
 
 /// Bresenham line from pixel `a` to pixel `b` (both ends included), clipped per pixel.
 pub(crate) fn draw_line(image: &mut RgbImage, a: [i64; 2], b: [i64; 2], colour: [u8; 3]) {
-    let (dx, dy) = ((b[0] - a[0]).abs(), -(b[1] - a[1]).abs());
-    let (sx, sy) = (
-        if a[0] < b[0] { 1 } else { -1 },
-        if a[1] < b[1] { 1 } else { -1 },
-    );
-    let (mut x, mut y, mut err) = (a[0], a[1], dx + dy);
-    loop {
-        put_pixel_clipped(image, [x, y], colour);
-        if x == b[0] && y == b[1] {
-            break;
-        }
-        let e2 = 2 * err;
-        if e2 >= dy {
-            err += dy;
-            x += sx;
-        }
-        if e2 <= dx {
-            err += dx;
-            y += sy;
-        }
-    }
+    crate::maps::bresenham::for_each_cell(a[0], a[1], b[0], b[1], |x, y| {
+        put_pixel_clipped(image, [x, y], colour)
+    });
 }
 
 fn check_grid(path: &Path, grid: &OccupancyGrid) -> Result<()> {

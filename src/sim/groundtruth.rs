@@ -19,10 +19,9 @@ pub const GROUNDTRUTH_RESOLUTION_M: f64 = 0.05;
 /// Margin around the building's inside (m).
 const MARGIN_M: f64 = 1.0;
 
-/// Gray levels of `occupancy.png`.
-pub const PNG_OCCUPIED: u8 = 0;
-pub const PNG_FREE: u8 = 254;
-pub const PNG_UNKNOWN: u8 = 205;
+/// Grey levels of `occupancy.png`: map_saver's (free 254, as in the PGM maps), which
+/// `eval map` reads like the run's PNG maps (free 255).
+pub use crate::outputs::mapfiles::{PGM_FREE as PNG_FREE, PNG_OCCUPIED, PNG_UNKNOWN};
 
 /// The ground-truth grid geometry of `world`.
 pub fn groundtruth_geometry(world: &World) -> GridGeometry {

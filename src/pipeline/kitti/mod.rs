@@ -211,10 +211,9 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
 /// The scans of a loop-closure keyframe, downsampled as the odometry does (cropped, map-insert
 /// voxels for the target, ICP-source voxels for the source).
 fn keyframe_of(pose_index: usize, points: &[Point<3>], config: &KittiConfig) -> KeyframeScan<3> {
-    let (min2, max2) = (config.min_range_m.powi(2), config.max_range_m.powi(2));
     let cropped: Vec<Point<3>> = points
         .iter()
-        .filter(|p| (min2..max2).contains(&p.norm_squared()))
+        .filter(|p| odometry::in_range(p, config.min_range_m, config.max_range_m))
         .copied()
         .collect();
     let registration = &config.registration;

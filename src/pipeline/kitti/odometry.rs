@@ -42,11 +42,7 @@ impl KittiOdometry {
 
     /// Registers the next scan (Velodyne frame, already corrected) and returns its pose.
     pub fn register(&mut self, scan_velo: &[Point<3>]) -> OdometryStep {
-        let (min2, max2) = (self.min_range_m.powi(2), self.max_range_m.powi(2));
-        let in_range = |p: &Point<3>| {
-            let r2 = p.norm_squared();
-            r2 > min2 && r2 < max2
-        };
+        let in_range = |p: &Point<3>| in_range(p, self.min_range_m, self.max_range_m);
         // KITTI scans reach ~80 m: with the 100 m crop usually nothing is dropped, and the
         // copy is skipped.
         let scan_in_range: &[Point<3>] = if scan_velo.iter().all(in_range) {
@@ -79,4 +75,10 @@ impl KittiOdometry {
     pub fn local_map_points(&self) -> Vec<Point<3>> {
         self.scan_to_map.map_points()
     }
+}
+
+/// The range crop: strictly between `min_range_m` and `max_range_m` from the sensor.
+pub fn in_range(point: &Point<3>, min_range_m: f64, max_range_m: f64) -> bool {
+    let r2 = point.norm_squared();
+    r2 > min_range_m.powi(2) && r2 < max_range_m.powi(2)
 }
