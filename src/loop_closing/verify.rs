@@ -132,7 +132,7 @@ mod tests {
 
     #[test]
     fn the_gate_rejects_a_correction_beyond_its_bound() {
-        let (target_points, source, truth) = room_seen_from_offset();
+        let (target_points, source, _) = room_seen_from_offset();
         let gate = GateConfig {
             max_correction_m: 0.1,
             ..GateConfig::default()
