@@ -3,6 +3,7 @@
 //! `gridslam eval` subcommands.
 
 pub mod ate;
+pub mod ground_truth;
 pub mod kitti;
 pub mod map;
 pub mod reference;
@@ -84,16 +85,24 @@ pub struct RelationsArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct AteArgs {
-    /// Ground-truth trajectory (TUM).
+    /// Ground truth, recognised by content: a TUM trajectory, or a GMapping-corrected CARMEN
+    /// log (plain, .gz or .bz2; its FLASER poses are the reference, see --raw).
     pub ground_truth: PathBuf,
     /// Estimated trajectory (TUM).
     pub estimate: PathBuf,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Largest time difference (s) for pairing poses (evo's default t_max_diff).
-    #[arg(long, default_value_t = 0.01)]
-    pub max_time_diff: f64,
+    /// Largest time difference (s) for pairing poses [default: 0.01, evo's t_max_diff; 1e-5
+    /// with --raw, whose reference poses carry the raw scans' exact stamps].
+    #[arg(long)]
+    pub max_time_diff: Option<f64>,
+    /// The raw CARMEN log of a corrected-log ground truth: each corrected scan is matched to
+    /// the raw scan with the same ranges and scored at its ipc_timestamp (the stamps of
+    /// `gridslam run`'s trajectories). Without it a corrected log is scored at its own stamps,
+    /// which must increase and match the estimate's.
+    #[arg(long, value_name = "RAW_LOG")]
+    pub raw: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -156,35 +165,55 @@ fn run_relations(args: &RelationsArgs) -> Result<()> {
 }
 
 fn run_ate(args: &AteArgs) -> Result<()> {
-    if !(args.max_time_diff.is_finite() && args.max_time_diff >= 0.0) {
-        return Err(Error::msg(format!(
-            "--max-time-diff must be a non-negative number of seconds, got {}",
-            args.max_time_diff
-        )));
-    }
-    let gt = read_tum(&args.ground_truth)?;
-    let est = read_tum(&args.estimate)?;
-    let params = ate::AteParams {
-        max_time_diff_s: args.max_time_diff,
+    let gt = ground_truth::load(&args.ground_truth, args.raw.as_deref())?;
+    let max_time_diff_s = match args.max_time_diff {
+        Some(s) if s.is_finite() && s >= 0.0 => s,
+        Some(s) => {
+            return Err(Error::msg(format!(
+                "--max-time-diff must be a non-negative number of seconds, got {s}"
+            )));
+        }
+        None if gt.exact_stamps => ground_truth::EXACT_STAMP_S,
+        None => ate::AteParams::default().max_time_diff_s,
     };
-    let report = ate::evaluate_with(&gt, &est, &params);
+    let est = read_tum(&args.estimate)?;
+    let params = ate::AteParams { max_time_diff_s };
+    let report = ate::evaluate_with(&gt.poses, &est, &params);
+    if !gt.note.is_empty() {
+        eprintln!("{}", gt.note);
+    }
     if report.matched == 0 {
+        let hint = if gt.format == ground_truth::GroundTruthFormat::Carmen && args.raw.is_none() {
+            " (a corrected CARMEN log's stamps are rarely the estimate's: pass --raw RAW_LOG)"
+        } else {
+            ""
+        };
         return Err(Error::file(
             &args.estimate,
             format!(
-                "no pose within {} s of a stamp of {}",
-                args.max_time_diff,
+                "no pose within {max_time_diff_s} s of a stamp of {}{hint}",
                 args.ground_truth.display()
             ),
         ));
     }
-    if report.matched < est.len() {
+    if gt.exact_stamps {
+        // The reference covers only the scans GMapping processed: fewer pairs than estimated
+        // poses is the normal case; a reference pose without its estimate is not.
+        if report.matched < gt.poses.len() {
+            eprintln!(
+                "warning: {} of {} reference poses have no pose of {} at their stamp",
+                gt.poses.len() - report.matched,
+                gt.poses.len(),
+                args.estimate.display()
+            );
+        }
+    } else if report.matched < est.len() {
         eprintln!(
             "warning: {} of {} poses of {} have no ground-truth stamp within {} s",
             est.len() - report.matched,
             est.len(),
             args.estimate.display(),
-            args.max_time_diff
+            max_time_diff_s
         );
     }
     print_report(args.json, &report, ate::format_table(&report))
