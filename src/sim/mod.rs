@@ -30,6 +30,7 @@
 //!   unix seconds `start_unix_s + t`.
 
 pub mod demo;
+pub mod from_log;
 pub mod groundtruth;
 pub mod kinect;
 pub mod motion;
@@ -83,6 +84,8 @@ pub struct SimConfig {
     pub hokuyo: HokuyoConfig,
     /// Kinect streams.
     pub kinect: KinectConfig,
+    /// `--from-log` only: how the odometry of the real scans is corrupted.
+    pub odometry_corruption: from_log::OdometryCorruption,
 }
 
 impl Default for SimConfig {
@@ -98,6 +101,7 @@ impl Default for SimConfig {
             imu: ImuConfig::default(),
             hokuyo: HokuyoConfig::default(),
             kinect: KinectConfig::default(),
+            odometry_corruption: from_log::OdometryCorruption::default(),
         }
     }
 }
@@ -432,13 +436,38 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Recorded robot time (s) [default: 75, one loop plus 4 m].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "from_log")]
     pub duration: Option<f64>,
     /// World: office (default) or hall.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "from_log")]
     pub world: Option<String>,
+    /// Instead of a world: the real scans of a GMapping-corrected CARMEN log. Writes
+    /// DIR/log.clf (the scans, each FLASER's pose a corrupted integration of the reference
+    /// motion, see the flags below) and DIR/groundtruth.tum (the reference poses at the scan
+    /// stamps; scan k is stamped k s in both files when the log's stamps repeat or decrease).
+    #[arg(long, value_name = "CORRECTED_LOG")]
+    pub from_log: Option<PathBuf>,
+    /// --from-log: factor on every turn [default: 1.03].
+    #[arg(long, requires = "from_log")]
+    pub turn_scale: Option<f64>,
+    /// --from-log: factor on every distance [default: 0.98].
+    #[arg(long, requires = "from_log")]
+    pub distance_scale: Option<f64>,
+    /// --from-log: heading drift, rad per metre driven [default: 0.01].
+    #[arg(long, requires = "from_log", allow_negative_numbers = true)]
+    pub curvature_per_m: Option<f64>,
+    /// --from-log: std. dev. of the random distance factor per scan step [default: 0.01].
+    #[arg(long, requires = "from_log")]
+    pub distance_noise_per_m: Option<f64>,
+    /// --from-log: std. dev. of the random turn error per radian turned [default: 0.01].
+    #[arg(long, requires = "from_log")]
+    pub turn_noise_per_rad: Option<f64>,
+    /// --from-log: std. dev. of the random turn error, rad per metre driven [default: 0.002].
+    #[arg(long, requires = "from_log")]
+    pub turn_noise_per_m: Option<f64>,
     /// TOML file overriding any subset of the simulator settings ([`SimConfig`]: noise,
-    /// rates, motion); --seed, --duration and --world override it in turn.
+    /// rates, motion; for --from-log the `[odometry_corruption]` section); the flags override
+    /// it in turn.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Print the summary as one JSON object.
@@ -469,6 +498,9 @@ pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
 
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
+    if let Some(log) = &args.from_log {
+        return from_log::run(args, log);
+    }
     let started = std::time::Instant::now();
     crate::outputs::out_dir::check_target(&args.out, &[])?;
     let config = config_from_args(args)?;
