@@ -236,6 +236,7 @@ fn config_file_then_flags() {
         world: None,
         config: Some(path.clone()),
         json: false,
+        from_log: Default::default(),
     };
     let c = sim::config_from_args(&args(None)).unwrap();
     assert_eq!(

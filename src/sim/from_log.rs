@@ -281,12 +281,38 @@ fn format_log(
     s
 }
 
+/// The `gridslam simulate` flags of `--from-log`.
+#[derive(clap::Args, Debug, Default, Clone)]
+pub struct FromLogArgs {
+    /// Instead of a world: the real scans of a GMapping-corrected CARMEN log. Writes
+    /// DIR/log.clf (the scans, each FLASER's pose a corrupted integration of the reference
+    /// motion, see the flags below) and DIR/groundtruth.tum (the reference poses at the scan
+    /// stamps; scan k is stamped k s in both files when the log's stamps repeat or decrease).
+    #[arg(long, value_name = "CORRECTED_LOG")]
+    pub from_log: Option<PathBuf>,
+    /// --from-log: factor on every turn [default: 1.03].
+    #[arg(long, requires = "from_log")]
+    pub turn_scale: Option<f64>,
+    /// --from-log: factor on every distance [default: 0.98].
+    #[arg(long, requires = "from_log")]
+    pub distance_scale: Option<f64>,
+    /// --from-log: heading drift, rad per metre driven [default: 0.01].
+    #[arg(long, requires = "from_log", allow_negative_numbers = true)]
+    pub curvature_per_m: Option<f64>,
+    /// --from-log: std. dev. of the random distance factor per scan step [default: 0.01].
+    #[arg(long, requires = "from_log")]
+    pub distance_noise_per_m: Option<f64>,
+    /// --from-log: std. dev. of the random turn error per radian turned [default: 0.01].
+    #[arg(long, requires = "from_log")]
+    pub turn_noise_per_rad: Option<f64>,
+    /// --from-log: std. dev. of the random turn error, rad per metre driven [default: 0.002].
+    #[arg(long, requires = "from_log")]
+    pub turn_noise_per_m: Option<f64>,
+}
+
 /// The corruption settings of `gridslam simulate --from-log`: defaults, then the
 /// `[odometry_corruption]` section of `--config`, then the flags.
-pub fn corruption_from_args(
-    base: &OdometryCorruption,
-    args: &crate::sim::SimulateArgs,
-) -> OdometryCorruption {
+pub fn corruption_from_args(base: &OdometryCorruption, args: &FromLogArgs) -> OdometryCorruption {
     let mut c = base.clone();
     let flags = [
         (args.turn_scale, &mut c.turn_scale),
@@ -308,7 +334,7 @@ pub fn corruption_from_args(
 pub fn run(args: &crate::sim::SimulateArgs, corrected_log: &Path) -> Result<()> {
     let started = std::time::Instant::now();
     let config = crate::sim::config_from_args(args)?;
-    let corruption = corruption_from_args(&config.odometry_corruption, args);
+    let corruption = corruption_from_args(&config.odometry_corruption, &args.from_log);
     let summary = write_from_log(corrected_log, &args.out, &corruption, config.seed)?;
     let seconds = started.elapsed().as_secs_f64();
     if args.json {

@@ -441,30 +441,9 @@ pub struct SimulateArgs {
     /// World: office (default) or hall.
     #[arg(long, conflicts_with = "from_log")]
     pub world: Option<String>,
-    /// Instead of a world: the real scans of a GMapping-corrected CARMEN log. Writes
-    /// DIR/log.clf (the scans, each FLASER's pose a corrupted integration of the reference
-    /// motion, see the flags below) and DIR/groundtruth.tum (the reference poses at the scan
-    /// stamps; scan k is stamped k s in both files when the log's stamps repeat or decrease).
-    #[arg(long, value_name = "CORRECTED_LOG")]
-    pub from_log: Option<PathBuf>,
-    /// --from-log: factor on every turn [default: 1.03].
-    #[arg(long, requires = "from_log")]
-    pub turn_scale: Option<f64>,
-    /// --from-log: factor on every distance [default: 0.98].
-    #[arg(long, requires = "from_log")]
-    pub distance_scale: Option<f64>,
-    /// --from-log: heading drift, rad per metre driven [default: 0.01].
-    #[arg(long, requires = "from_log", allow_negative_numbers = true)]
-    pub curvature_per_m: Option<f64>,
-    /// --from-log: std. dev. of the random distance factor per scan step [default: 0.01].
-    #[arg(long, requires = "from_log")]
-    pub distance_noise_per_m: Option<f64>,
-    /// --from-log: std. dev. of the random turn error per radian turned [default: 0.01].
-    #[arg(long, requires = "from_log")]
-    pub turn_noise_per_rad: Option<f64>,
-    /// --from-log: std. dev. of the random turn error, rad per metre driven [default: 0.002].
-    #[arg(long, requires = "from_log")]
-    pub turn_noise_per_m: Option<f64>,
+    /// --from-log and its odometry corruption.
+    #[command(flatten)]
+    pub from_log: from_log::FromLogArgs,
     /// TOML file overriding any subset of the simulator settings ([`SimConfig`]: noise,
     /// rates, motion; for --from-log the `[odometry_corruption]` section); the flags override
     /// it in turn.
@@ -498,7 +477,7 @@ pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
 
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
-    if let Some(log) = &args.from_log {
+    if let Some(log) = &args.from_log.from_log {
         return from_log::run(args, log);
     }
     let started = std::time::Instant::now();
