@@ -384,11 +384,15 @@ mod tests {
 
     #[test]
     fn bad_settings_are_refused() {
-        let mut c = OdometryCorruption::default();
-        c.turn_scale = 0.0;
+        let c = OdometryCorruption {
+            turn_scale: 0.0,
+            ..OdometryCorruption::default()
+        };
         assert!(c.validate().unwrap_err().to_string().contains("turn_scale"));
-        let mut c = OdometryCorruption::default();
-        c.turn_noise_per_rad = -1.0;
+        let c = OdometryCorruption {
+            turn_noise_per_rad: -1.0,
+            ..OdometryCorruption::default()
+        };
         assert!(
             c.validate()
                 .unwrap_err()
