@@ -29,6 +29,7 @@
 //! - Time: each stream samples the true motion at its own jittered times (±1–2 ms); stamps are
 //!   unix seconds `start_unix_s + t`.
 
+pub mod from_log;
 pub mod groundtruth;
 pub mod kinect;
 pub mod motion;
@@ -82,6 +83,8 @@ pub struct SimConfig {
     pub hokuyo: HokuyoConfig,
     /// Kinect streams.
     pub kinect: KinectConfig,
+    /// `--from-log` only: how the odometry of the real scans is corrupted.
+    pub odometry_corruption: from_log::OdometryCorruption,
 }
 
 impl Default for SimConfig {
@@ -97,6 +100,7 @@ impl Default for SimConfig {
             imu: ImuConfig::default(),
             hokuyo: HokuyoConfig::default(),
             kinect: KinectConfig::default(),
+            odometry_corruption: from_log::OdometryCorruption::default(),
         }
     }
 }
@@ -431,13 +435,17 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Recorded robot time (s) [default: 75, one loop plus 4 m].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "from_log")]
     pub duration: Option<f64>,
     /// World: office (default) or hall.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "from_log")]
     pub world: Option<String>,
+    /// --from-log and its odometry corruption.
+    #[command(flatten)]
+    pub from_log: from_log::FromLogArgs,
     /// TOML file overriding any subset of the simulator settings ([`SimConfig`]: noise,
-    /// rates, motion); --seed, --duration and --world override it in turn.
+    /// rates, motion; for --from-log the `[odometry_corruption]` section); the flags override
+    /// it in turn.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Print the summary as one JSON object.
@@ -468,6 +476,9 @@ pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
 
 /// Runs `gridslam simulate`.
 pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
+    if let Some(log) = &args.from_log.from_log {
+        return from_log::run(args, log);
+    }
     let started = std::time::Instant::now();
     crate::base::out_dir::check_target(&args.out, &[])?;
     let config = config_from_args(args)?;
