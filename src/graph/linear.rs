@@ -23,7 +23,7 @@ pub enum LinearSolverKind {
     Qdldl,
     /// faer's sparse supernodal Cholesky (needs the `faer` cargo feature).
     Faer,
-    /// Our block supernodal Cholesky ([`crate::graph::supernodal`]; symbolic analysis on
+    /// Our block supernodal Cholesky (`graph::supernodal`: symbolic analysis on
     /// the block graph, faer's dense kernels for large products; needs `faer`).
     Supernodal,
 }

@@ -443,7 +443,7 @@ pub struct SimulateArgs {
     /// --from-log and its odometry corruption.
     #[command(flatten)]
     pub from_log: from_log::FromLogArgs,
-    /// TOML file overriding any subset of the simulator settings ([`SimConfig`]: noise,
+    /// TOML file overriding any subset of the simulator settings (noise, sensor rates, motion;
     /// rates, motion; for --from-log the `[odometry_corruption]` section); the flags override
     /// it in turn.
     #[arg(long)]
