@@ -17,6 +17,8 @@ struct Cli {
 enum Command {
     /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
     Run(gridslam::pipeline::run2d::RunArgs),
+    /// Run every dataset under a folder, each into OUT/NAME/, with summary.csv and summary.md.
+    Batch(gridslam::pipeline::batch::BatchArgs),
     /// Print the default configuration (TOML, documented).
     Config,
     /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
@@ -37,6 +39,7 @@ fn main() {
     let cli = Cli::parse();
     let result: gridslam::Result<()> = match &cli.command {
         Command::Run(args) => gridslam::pipeline::run2d::run(args),
+        Command::Batch(args) => gridslam::pipeline::batch::run_batch(args),
         Command::Config => gridslam::config::run_config(),
         Command::Kitti(args) => gridslam::pipeline::kitti::run_kitti(args),
         Command::Icp(args) => gridslam::pipeline::icp_warmup::run_icp(args),

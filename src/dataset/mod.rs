@@ -11,6 +11,7 @@ pub mod ece276a;
 pub mod kitti;
 pub mod npz;
 pub mod numeric;
+pub mod rosbag;
 
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
@@ -117,12 +118,14 @@ pub enum OdometrySource {
     },
 }
 
-/// The two 2D input formats.
+/// The 2D input formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DatasetFormat {
     Ece276a,
     Carmen,
+    /// ROS 1 `.bag` or ROS 2 bag (see [`rosbag`]).
+    Rosbag,
 }
 
 /// ECE 276A Kinect frames, for the texture stage: image k (from 1) of dataset `index` is at
@@ -257,6 +260,9 @@ pub fn detect_format(path: &Path) -> Result<DatasetFormat> {
     if !path.exists() {
         return Err(Error::file(path, "no such file or folder"));
     }
+    if rosbag::is_rosbag(path) {
+        return Ok(DatasetFormat::Rosbag);
+    }
     if path.is_dir() {
         if ece276a_root(path).is_some() {
             return Ok(DatasetFormat::Ece276a);
@@ -281,6 +287,7 @@ pub fn detect_format(path: &Path) -> Result<DatasetFormat> {
 pub fn load_dataset(path: &Path, index: Option<u32>, config: &DatasetConfig) -> Result<Dataset2d> {
     match detect_format(path)? {
         DatasetFormat::Carmen => load_carmen_with(path, config),
+        DatasetFormat::Rosbag => rosbag::load_rosbag(path, &Default::default(), config),
         DatasetFormat::Ece276a => {
             let root = ece276a_root(path).unwrap_or_else(|| path.to_path_buf());
             let index = match index {

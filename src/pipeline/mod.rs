@@ -1,5 +1,6 @@
 //! Pipelines: each wires the stages for one CLI command and does nothing else.
 
+pub mod batch;
 pub mod icp_warmup;
 pub mod kitti;
 pub mod loop_closing;

@@ -21,6 +21,8 @@ pub enum FormatArg {
     Ece276a,
     /// CARMEN log (`.clf`, `.log`, optionally `.bz2` / `.gz`).
     Carmen,
+    /// ROS 1 `.bag`, or ROS 2 bag folder (`metadata.yaml`) / `.mcap` / `.db3` file.
+    Rosbag,
 }
 
 /// Command-line arguments of `gridslam run`.
@@ -46,6 +48,12 @@ pub struct RunArgs {
     /// Write an interactive rerun recording (needs the `rerun` cargo feature).
     #[arg(long)]
     pub rerun: Option<PathBuf>,
+    /// ROS bag: the sensor_msgs/LaserScan topic (default: the only one).
+    #[arg(long)]
+    pub scan_topic: Option<String>,
+    /// ROS bag: the nav_msgs/Odometry topic (default: the only one; none: odom → base /tf).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
 }
 
 /// Everything one run produced, as plain data (the demo and the tests read it).
@@ -101,6 +109,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let format = match args.format {
         Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
         Some(FormatArg::Carmen) => DatasetFormat::Carmen,
+        Some(FormatArg::Rosbag) => DatasetFormat::Rosbag,
         None => dataset::detect_format(&args.input)?,
     };
     let out = OutputDir::create(&args.out, &[&args.input])?;
@@ -111,6 +120,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
             let mut timer = StageTimer::new();
             let data = timer.time("load", || {
                 dataset::load_carmen_with(&args.input, &config.dataset)
+            })?;
+            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+            if args.rerun.is_some() {
+                recorded.push(run);
+            }
+        }
+        DatasetFormat::Rosbag => {
+            let options = dataset::rosbag::RosbagOptions {
+                scan_topic: args.scan_topic.clone(),
+                odom_topic: args.odom_topic.clone(),
+            };
+            let mut timer = StageTimer::new();
+            let data = timer.time("load", || {
+                dataset::rosbag::load_rosbag(&args.input, &options, &config.dataset)
             })?;
             let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
             if args.rerun.is_some() {
