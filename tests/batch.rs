@@ -21,7 +21,9 @@ fn batch(dir: &Path, out: &Path, extra: &[&str]) -> Output {
 }
 
 /// The summary.csv rows as (column → cell) maps, by input.
-fn read_summary(out: &Path) -> std::collections::BTreeMap<String, std::collections::BTreeMap<String, String>> {
+fn read_summary(
+    out: &Path,
+) -> std::collections::BTreeMap<String, std::collections::BTreeMap<String, String>> {
     let text = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -57,7 +59,9 @@ fn split_csv(line: &str) -> Vec<String> {
 }
 
 fn num(row: &std::collections::BTreeMap<String, String>, key: &str) -> f64 {
-    row[key].parse().unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
+    row[key]
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
 }
 
 #[test]
@@ -65,16 +69,24 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
     let tmp = tempfile::tempdir().unwrap();
     let input = tmp.path().join("logs");
     std::fs::create_dir(&input).unwrap();
-    let link = |relative: &str, name: &str| symlink(common::real_data(relative), input.join(name)).unwrap();
+    let link = |relative: &str, name: &str| {
+        symlink(common::real_data(relative), input.join(name)).unwrap()
+    };
     let radish = "carmen/radish_slamevaluation";
     link(&format!("{radish}/aces.clf.bz2"), "aces.clf.bz2");
     link(&format!("{radish}/aces.relations"), "aces.relations");
     link(&format!("{radish}/intel.clf.bz2"), "intel.clf.bz2");
-    link("carmen/corrected_stachniss/intel-corrected.log.gz", "intel-corrected.log.gz");
+    link(
+        "carmen/corrected_stachniss/intel-corrected.log.gz",
+        "intel-corrected.log.gz",
+    );
     link(&format!("{radish}/mit-csail.clf.bz2"), "mit-csail.clf.bz2");
     std::fs::create_dir(input.join("bags")).unwrap();
     link("rosbag/aces_ros2_mcap", "bags/aces_ros2_mcap");
-    link(&format!("{radish}/aces.relations"), "bags/aces_ros2_mcap.relations");
+    link(
+        &format!("{radish}/aces.relations"),
+        "bags/aces_ros2_mcap.relations",
+    );
     link("rosbag/aces_ros2_sqlite3", "bags/aces_ros2_sqlite3");
     link("rosbag/intel_ros1.bag", "bags/intel_ros1.bag");
     std::fs::write(input.join("broken.clf"), "FLASER 180 1.0 2.0\n").unwrap();
@@ -100,7 +112,11 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
         ]
     );
     let broken = &rows["broken.clf"];
-    assert!(broken["status"].contains("broken.clf: line 1"), "{:?}", broken["status"]);
+    assert!(
+        broken["status"].contains("broken.clf: line 1"),
+        "{:?}",
+        broken["status"]
+    );
     assert!(!out.join("broken").exists());
     for (input, folder, scans) in [
         ("aces.clf.bz2", "aces", 7374),
@@ -113,7 +129,10 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
         assert_eq!(row["status"], "ok", "{input}");
         assert_eq!(num(row, "scans"), f64::from(scans), "{input}");
         assert!(num(row, "loop_closures_accepted") > 50.0, "{input}");
-        assert!(out.join(folder).join("trajectory_optimized.tum").is_file(), "{input}");
+        assert!(
+            out.join(folder).join("trajectory_optimized.tum").is_file(),
+            "{input}"
+        );
     }
     assert_eq!(rows["mit-csail.clf.bz2"]["status"], "ok");
     // References beside the inputs: ACES relations (CARMEN and the MCAP bag), Intel GMapping.
@@ -121,7 +140,9 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
     assert_eq!(aces["relations_matched"], "1279/1279");
     assert!(num(aces, "relations_trans_mean_m") <= 0.05);
     let bag = &rows["bags/aces_ros2_mcap"];
-    assert!((num(bag, "relations_trans_mean_m") - num(aces, "relations_trans_mean_m")).abs() <= 0.005);
+    assert!(
+        (num(bag, "relations_trans_mean_m") - num(aces, "relations_trans_mean_m")).abs() <= 0.005
+    );
     assert!(num(&rows["intel.clf.bz2"], "ate_gmapping_m") <= 0.2);
     assert_eq!(rows["mit-csail.clf.bz2"]["relations_matched"], "");
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
@@ -129,10 +150,20 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
 
     // Second call: the finished inputs are skipped (their files untouched), the corrupt one
     // fails again; the numbers are the same.
-    let modified = || std::fs::metadata(out.join("aces/report.json")).unwrap().modified().unwrap();
+    let modified = || {
+        std::fs::metadata(out.join("aces/report.json"))
+            .unwrap()
+            .modified()
+            .unwrap()
+    };
     let before = modified();
     let o = batch(&input, &out, &[]);
-    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let again = read_summary(&out);
     assert_eq!(modified(), before);
     for (input, row) in &again {
@@ -141,7 +172,13 @@ fn batch_runs_every_good_input_and_reports_the_corrupt_one() {
             continue;
         }
         assert_eq!(row["status"], "ok (earlier output)", "{input}");
-        for key in ["scans", "icp_fallbacks", "loop_closures_accepted", "relations_trans_mean_m", "ate_gmapping_m"] {
+        for key in [
+            "scans",
+            "icp_fallbacks",
+            "loop_closures_accepted",
+            "relations_trans_mean_m",
+            "ate_gmapping_m",
+        ] {
             assert_eq!(row[key], rows[input][key], "{input} {key}");
         }
     }
@@ -159,8 +196,15 @@ fn batch_refuses_an_out_folder_it_did_not_write() {
     let o = batch(&input, &out, &[]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("thesis.tex") && stderr.contains("refusing"), "{stderr}");
-    let left: Vec<_> = std::fs::read_dir(&out).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(
+        stderr.contains("thesis.tex") && stderr.contains("refusing"),
+        "{stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name())
+        .collect();
     assert_eq!(left, vec![std::ffi::OsString::from("thesis.tex")]);
     // An empty folder with no dataset: a clear error.
     let empty = tmp.path().join("empty");

@@ -42,7 +42,11 @@ fn run_all(dir: &Path, inputs: &[(&str, PathBuf)]) -> Vec<PathBuf> {
                         let out = dir.join(name);
                         s.spawn(move || {
                             let o = run(input, &out, &[]);
-                            assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+                            assert!(
+                                o.status.success(),
+                                "{name}: {}",
+                                String::from_utf8_lossy(&o.stderr)
+                            );
                             out
                         })
                     })
@@ -63,10 +67,18 @@ fn bag(relative: &str) -> PathBuf {
 
 #[test]
 fn aces_bags_read_the_same_scans_as_the_carmen_log() {
-    let carmen = load_carmen(&common::real_data("carmen/radish_slamevaluation/aces.clf.bz2")).unwrap();
+    let carmen = load_carmen(&common::real_data(
+        "carmen/radish_slamevaluation/aces.clf.bz2",
+    ))
+    .unwrap();
     let options = RosbagOptions::default();
     let mcap = load_rosbag(&bag("aces_ros2_mcap"), &options, &DatasetConfig::default()).unwrap();
-    let sqlite = load_rosbag(&bag("aces_ros2_sqlite3"), &options, &DatasetConfig::default()).unwrap();
+    let sqlite = load_rosbag(
+        &bag("aces_ros2_sqlite3"),
+        &options,
+        &DatasetConfig::default(),
+    )
+    .unwrap();
     assert_eq!(mcap.scans, sqlite.scans);
     assert_eq!(mcap.odometry, sqlite.odometry);
     assert_eq!(mcap.scans.len(), 7374);
@@ -97,28 +109,45 @@ fn aces_bags_read_the_same_scans_as_the_carmen_log() {
 
 #[test]
 fn aces_bags_score_like_the_carmen_run() {
-    let relations = read_relations(&common::real_data("carmen/radish_slamevaluation/aces.relations")).unwrap();
+    let relations = read_relations(&common::real_data(
+        "carmen/radish_slamevaluation/aces.relations",
+    ))
+    .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let outs = run_all(
         dir.path(),
         &[
-            ("carmen", common::real_data("carmen/radish_slamevaluation/aces.clf.bz2")),
+            (
+                "carmen",
+                common::real_data("carmen/radish_slamevaluation/aces.clf.bz2"),
+            ),
             ("mcap", bag("aces_ros2_mcap")),
             ("sqlite", bag("aces_ros2_sqlite3")),
         ],
     );
     let score = |out: &Path| {
-        let r = evaluate(&read_tum(&out.join("trajectory_optimized.tum")).unwrap(), &relations);
+        let r = evaluate(
+            &read_tum(&out.join("trajectory_optimized.tum")).unwrap(),
+            &relations,
+        );
         assert_eq!((r.matched, r.unmatched), (1279, 0), "{}", out.display());
         r.trans_mean_m
     };
     let carmen = score(&outs[0]);
     for out in &outs[1..] {
         let b = score(out);
-        println!("ACES relations: CARMEN {carmen:.4} m, {} {b:.4} m", out.display());
-        assert!((b - carmen).abs() <= 0.005, "{}: {b} vs CARMEN {carmen}", out.display());
+        println!(
+            "ACES relations: CARMEN {carmen:.4} m, {} {b:.4} m",
+            out.display()
+        );
+        assert!(
+            (b - carmen).abs() <= 0.005,
+            "{}: {b} vs CARMEN {carmen}",
+            out.display()
+        );
         let report: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
         assert_eq!(report["format"], "rosbag");
         assert_eq!(report["scans"], 7374);
     }
@@ -128,7 +157,10 @@ fn aces_bags_score_like_the_carmen_run() {
 fn intel_ros1_bag_scores_like_the_carmen_run() {
     let log = common::real_data("carmen/radish_slamevaluation/intel.clf.bz2");
     let dir = tempfile::tempdir().unwrap();
-    let outs = run_all(dir.path(), &[("carmen", log.clone()), ("bag", bag("intel_ros1.bag"))]);
+    let outs = run_all(
+        dir.path(),
+        &[("carmen", log.clone()), ("bag", bag("intel_ros1.bag"))],
+    );
     let raw = gridslam::dataset::carmen::read_log(&log, true).unwrap();
     let corrected = gridslam::dataset::carmen::read_log(
         &common::real_data("carmen/corrected_stachniss/intel-corrected.log.gz"),
@@ -159,10 +191,17 @@ fn assert_clean_failure(input: &Path, extra: &[&str], needle: &str, cause: &str)
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    assert!(stderr.contains(needle) && stderr.contains(cause), "{stderr}");
+    assert!(
+        stderr.contains(needle) && stderr.contains(cause),
+        "{stderr}"
+    );
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(!out.exists(), "output left behind");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "temporary folder left");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "temporary folder left"
+    );
     stderr
 }
 
@@ -180,7 +219,11 @@ fn truncated_and_foreign_bags_fail_with_one_line() {
 
     let mcap_dir = dir.path().join("aces_cut");
     std::fs::create_dir(&mcap_dir).unwrap();
-    std::fs::copy(bag("aces_ros2_mcap/metadata.yaml"), mcap_dir.join("metadata.yaml")).unwrap();
+    std::fs::copy(
+        bag("aces_ros2_mcap/metadata.yaml"),
+        mcap_dir.join("metadata.yaml"),
+    )
+    .unwrap();
     truncated_copy(
         &bag("aces_ros2_mcap/aces_ros2_mcap.mcap"),
         &mcap_dir.join("aces_ros2_mcap.mcap"),
@@ -190,7 +233,11 @@ fn truncated_and_foreign_bags_fail_with_one_line() {
 
     let db_dir = dir.path().join("aces_db_cut");
     std::fs::create_dir(&db_dir).unwrap();
-    std::fs::copy(bag("aces_ros2_sqlite3/metadata.yaml"), db_dir.join("metadata.yaml")).unwrap();
+    std::fs::copy(
+        bag("aces_ros2_sqlite3/metadata.yaml"),
+        db_dir.join("metadata.yaml"),
+    )
+    .unwrap();
     truncated_copy(
         &bag("aces_ros2_sqlite3/aces_ros2_sqlite3.db3"),
         &db_dir.join("aces_ros2_sqlite3.db3"),
@@ -199,21 +246,33 @@ fn truncated_and_foreign_bags_fail_with_one_line() {
     assert_clean_failure(&db_dir, &[], "aces_ros2_sqlite3.db3", "SQLite");
 
     let foreign = common::real_data("carmen/radish_slamevaluation/aces.relations");
-    assert_clean_failure(&foreign, &["--format", "rosbag"], "aces.relations", "not a ROS bag");
+    assert_clean_failure(
+        &foreign,
+        &["--format", "rosbag"],
+        "aces.relations",
+        "not a ROS bag",
+    );
 }
 
 /// A copy of the ACES SQLite bag changed by `sql`.
 fn edited_sqlite_bag(dir: &Path, sql: &str) -> PathBuf {
     let bag_dir = dir.join("edited");
     std::fs::create_dir(&bag_dir).unwrap();
-    std::fs::copy(bag("aces_ros2_sqlite3/metadata.yaml"), bag_dir.join("metadata.yaml")).unwrap();
+    std::fs::copy(
+        bag("aces_ros2_sqlite3/metadata.yaml"),
+        bag_dir.join("metadata.yaml"),
+    )
+    .unwrap();
     let db = bag_dir.join("aces_ros2_sqlite3.db3");
     std::fs::copy(bag("aces_ros2_sqlite3/aces_ros2_sqlite3.db3"), &db).unwrap();
     let mut perms = std::fs::metadata(&db).unwrap().permissions();
     #[allow(clippy::permissions_set_readonly_false)]
     perms.set_readonly(false);
     std::fs::set_permissions(&db, perms).unwrap();
-    rusqlite::Connection::open(&db).unwrap().execute_batch(sql).unwrap();
+    rusqlite::Connection::open(&db)
+        .unwrap()
+        .execute_batch(sql)
+        .unwrap();
     bag_dir
 }
 
@@ -230,9 +289,19 @@ fn topics_are_chosen_or_the_error_lists_the_candidates() {
     );
     let e = assert_clean_failure(&two_scans, &[], "edited", "/scan, /scan_rear");
     assert!(e.contains("--scan-topic"), "{e}");
-    let e = assert_clean_failure(&two_scans, &["--scan-topic", "/front"], "edited", "/scan, /scan_rear");
+    let e = assert_clean_failure(
+        &two_scans,
+        &["--scan-topic", "/front"],
+        "edited",
+        "/scan, /scan_rear",
+    );
     assert!(e.contains("--scan-topic /front"), "{e}");
-    assert_clean_failure(&two_scans, &["--scan-topic", "/scan", "--odom-topic", "/wheels"], "edited", "/odom");
+    assert_clean_failure(
+        &two_scans,
+        &["--scan-topic", "/scan", "--odom-topic", "/wheels"],
+        "edited",
+        "/odom",
+    );
     let options = RosbagOptions {
         scan_topic: Some("/scan_rear".into()),
         odom_topic: None,
@@ -250,10 +319,23 @@ fn odometry_comes_from_tf_without_an_odometry_topic() {
     );
     let config = DatasetConfig::default();
     let from_tf = load_rosbag(&no_odom, &RosbagOptions::default(), &config).unwrap();
-    let from_odom = load_rosbag(&bag("aces_ros2_sqlite3"), &RosbagOptions::default(), &config).unwrap();
+    let from_odom = load_rosbag(
+        &bag("aces_ros2_sqlite3"),
+        &RosbagOptions::default(),
+        &config,
+    )
+    .unwrap();
     assert_eq!(from_tf.scans, from_odom.scans);
-    let (OdometrySource::Poses { time_s: t1, poses: p1 }, OdometrySource::Poses { time_s: t2, poses: p2 }) =
-        (&from_tf.odometry, &from_odom.odometry)
+    let (
+        OdometrySource::Poses {
+            time_s: t1,
+            poses: p1,
+        },
+        OdometrySource::Poses {
+            time_s: t2,
+            poses: p2,
+        },
+    ) = (&from_tf.odometry, &from_odom.odometry)
     else {
         panic!("poses expected");
     };
@@ -262,7 +344,14 @@ fn odometry_comes_from_tf_without_an_odometry_topic() {
         assert!((a.translation - b.translation).norm() < 1e-9);
         assert!((a.yaw() - b.yaw()).abs() < 1e-9);
     }
-    assert!(from_tf.notes.iter().any(|n| n.contains("/tf odom → base_link")), "{:?}", from_tf.notes);
+    assert!(
+        from_tf
+            .notes
+            .iter()
+            .any(|n| n.contains("/tf odom → base_link")),
+        "{:?}",
+        from_tf.notes
+    );
 
     let sub = dir.path().join("x");
     std::fs::create_dir(&sub).unwrap();
@@ -270,6 +359,11 @@ fn odometry_comes_from_tf_without_an_odometry_topic() {
         &sub,
         "DELETE FROM messages WHERE topic_id = 4; DELETE FROM topics WHERE id = 4;",
     );
-    let e = load_rosbag(&no_scans, &RosbagOptions::default(), &config).unwrap_err().to_string();
-    assert!(e.contains("no sensor_msgs/LaserScan topic") && e.contains("/odom (nav_msgs/Odometry)"), "{e}");
+    let e = load_rosbag(&no_scans, &RosbagOptions::default(), &config)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no sensor_msgs/LaserScan topic") && e.contains("/odom (nav_msgs/Odometry)"),
+        "{e}"
+    );
 }

@@ -213,7 +213,9 @@ pub struct BatchRow {
     pub relations_matched: Option<String>,
     /// ATE RMSE against the GMapping-corrected log (CARMEN inputs).
     pub ate_gmapping_m: Option<f64>,
-    /// KITTI metric against `poses/NN.txt`.
+    /// KITTI: mean frame-to-frame translation error (m) against `poses/NN.txt`, and the
+    /// official metric (sequences of 100 m or more).
+    pub kitti_rpe_trans_mean_m: Option<f64>,
     pub kitti_t_rel_percent: Option<f64>,
     pub kitti_r_rel_deg_per_100m: Option<f64>,
 }
@@ -225,7 +227,7 @@ impl BatchRow {
 }
 
 /// The CSV header (the same columns, in the same order, in summary.md).
-pub const COLUMNS: [&str; 13] = [
+pub const COLUMNS: [&str; 14] = [
     "input",
     "format",
     "status",
@@ -237,11 +239,12 @@ pub const COLUMNS: [&str; 13] = [
     "relations_rot_mean_deg",
     "relations_matched",
     "ate_gmapping_m",
+    "kitti_rpe_trans_mean_m",
     "kitti_t_rel_percent",
     "kitti_r_rel_deg_per_100m",
 ];
 
-fn cells(row: &BatchRow) -> [String; 13] {
+fn cells(row: &BatchRow) -> [String; 14] {
     let int = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
     let num = |v: Option<f64>, digits: usize| {
         v.filter(|x| x.is_finite())
@@ -260,6 +263,7 @@ fn cells(row: &BatchRow) -> [String; 13] {
         num(row.relations_rot_mean_deg, 3),
         row.relations_matched.clone().unwrap_or_default(),
         num(row.ate_gmapping_m, 3),
+        num(row.kitti_rpe_trans_mean_m, 4),
         num(row.kitti_t_rel_percent, 3),
         num(row.kitti_r_rel_deg_per_100m, 3),
     ]
@@ -311,14 +315,19 @@ fn check_batch_out(out: &Path) -> Result<()> {
             "exists and is not a folder; refusing to write there: name a new folder for --out",
         ));
     }
-    for entry in std::fs::read_dir(out).map_err(|e| Error::file(out, e))?.flatten() {
+    for entry in std::fs::read_dir(out)
+        .map_err(|e| Error::file(out, e))?
+        .flatten()
+    {
         let path = entry.path();
         let name = entry.file_name().to_string_lossy().into_owned();
         let ours = match name.as_str() {
             "summary.csv" | "summary.md" => path.is_file(),
             // A run killed by SIGKILL leaves its temporary folder; it is ignored, not removed.
             _ if name.contains(".partial-") => true,
-            _ => path.is_dir() && check_target(&path, &[]).is_ok_and(|t| t == Target::EarlierOutput),
+            _ => {
+                path.is_dir() && check_target(&path, &[]).is_ok_and(|t| t == Target::EarlierOutput)
+            }
         };
         if !ours {
             return Err(Error::file(
@@ -389,7 +398,10 @@ pub fn batch(args: &BatchArgs) -> Result<Vec<BatchRow>> {
         .into_iter()
         .flatten()
         .collect();
-    crate::outputs::atomic::write_file(&args.out.join("summary.csv"), format_csv(&rows).as_bytes())?;
+    crate::outputs::atomic::write_file(
+        &args.out.join("summary.csv"),
+        format_csv(&rows).as_bytes(),
+    )?;
     crate::outputs::atomic::write_file(
         &args.out.join("summary.md"),
         format_markdown(&rows).as_bytes(),
@@ -442,11 +454,9 @@ fn run_one(input: &BatchInput, target: &Path, config: &Config) -> Result<()> {
             let mut timer = StageTimer::new();
             let data = timer.time("load", || match input.kind {
                 InputKind::Carmen => dataset::load_carmen_with(&input.path, &config.dataset),
-                _ => dataset::rosbag::load_rosbag(
-                    &input.path,
-                    &Default::default(),
-                    &config.dataset,
-                ),
+                _ => {
+                    dataset::rosbag::load_rosbag(&input.path, &Default::default(), &config.dataset)
+                }
             })?;
             process_dataset(data, config, out.path(), timer, false)?;
             out.commit().map(drop)
@@ -515,6 +525,7 @@ fn fill_from_reports(row: &mut BatchRow, input: &BatchInput, target: &Path) -> R
         let per_frame = s["seconds_per_frame"].as_f64().unwrap_or(0.0)
             + s["load_seconds_per_frame"].as_f64().unwrap_or(0.0);
         row.seconds = frames.map(|n| n as f64 * per_frame);
+        row.kitti_rpe_trans_mean_m = s["rpe_trans_mean_m"].as_f64();
         row.kitti_t_rel_percent = s["t_rel_percent"].as_f64();
         row.kitti_r_rel_deg_per_100m = s["r_rel_deg_per_100m"].as_f64();
         return Ok(());
@@ -609,7 +620,10 @@ mod tests {
     fn names_strip_dataset_extensions_and_stay_unique() {
         assert_eq!(base_name(Path::new("a/aces.clf.bz2")), "aces");
         assert_eq!(base_name(Path::new("intel_ros1.bag")), "intel_ros1");
-        assert_eq!(base_name(Path::new("x/intel-corrected.log.gz")), "intel-corrected");
+        assert_eq!(
+            base_name(Path::new("x/intel-corrected.log.gz")),
+            "intel-corrected"
+        );
         assert!(is_corrected_log(Path::new("intel-corrected.log.gz")));
         let found = vec![
             (PathBuf::from("a/aces.clf"), InputKind::Carmen),
@@ -628,7 +642,10 @@ mod tests {
             ..BatchRow::default()
         };
         let csv = format_csv(&[row.clone()]);
-        assert!(csv.contains("\"bad.clf: line 3: FLASER has 2 fields, expected 11\""), "{csv}");
+        assert!(
+            csv.contains("\"bad.clf: line 3: FLASER has 2 fields, expected 11\""),
+            "{csv}"
+        );
         assert!(row.failed());
         let md = format_markdown(&[row]);
         assert!(md.contains("1 inputs, 0 ok, 1 failed."), "{md}");

@@ -73,7 +73,10 @@ impl<'a> Reader<'a> {
             }
         }
         let end = self.pos + N;
-        let bytes = self.data.get(self.pos..end).ok_or_else(|| self.short(end))?;
+        let bytes = self
+            .data
+            .get(self.pos..end)
+            .ok_or_else(|| self.short(end))?;
         self.pos = end;
         let mut out = [0u8; N];
         out.copy_from_slice(bytes);
@@ -174,7 +177,9 @@ impl<'a> Reader<'a> {
         let q = self.f64s::<4>()?;
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 1e-6) || !t.iter().all(|v| v.is_finite()) {
-            return Err(format!("a pose is not finite or its quaternion is zero: {t:?} {q:?}"));
+            return Err(format!(
+                "a pose is not finite or its quaternion is zero: {t:?} {q:?}"
+            ));
         }
         Ok(Rigid3::from_translation_quaternion(t, q))
     }
@@ -375,7 +380,10 @@ mod tests {
     fn truncated_messages_are_errors_not_panics() {
         let full = scan_bytes(Wire::Cdr);
         for n in 0..full.len() {
-            assert!(decode_laser_scan(&full[..n], Wire::Cdr).is_err(), "{n} bytes");
+            assert!(
+                decode_laser_scan(&full[..n], Wire::Cdr).is_err(),
+                "{n} bytes"
+            );
         }
         // A corrupt sequence length is refused before allocating.
         let mut huge = full.clone();

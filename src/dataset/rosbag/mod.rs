@@ -111,7 +111,10 @@ impl Collected {
             }
             ODOMETRY => {
                 let odom = messages::decode_odometry(data, wire).map_err(context)?;
-                self.odometry.entry(topic.to_string()).or_default().push(odom);
+                self.odometry
+                    .entry(topic.to_string())
+                    .or_default()
+                    .push(odom);
             }
             TF_MESSAGE if topic == "/tf" || topic == "/tf_static" => {
                 let transforms = messages::decode_tf_message(data, wire).map_err(context)?;
@@ -215,7 +218,11 @@ pub fn load_rosbag(
             .iter()
             .map(|(n, t)| format!("{n} ({t})"))
             .collect();
-        if list.is_empty() { "none".to_string() } else { list.join(", ") }
+        if list.is_empty() {
+            "none".to_string()
+        } else {
+            list.join(", ")
+        }
     };
     let Some(scan_topic) = choose_topic(
         path,
@@ -244,9 +251,8 @@ pub fn load_rosbag(
     )?;
     let odometry = match odom_topic {
         Some(topic) => odometry_from_topic(path, topic, &collected.odometry[topic])?,
-        None => odometry_from_tf(path, &collected, laser_frame).map_err(|e| {
-            Error::file(path, format!("{e} (the bag's topics: {})", all_topics()))
-        })?,
+        None => odometry_from_tf(path, &collected, laser_frame)
+            .map_err(|e| Error::file(path, format!("{e} (the bag's topics: {})", all_topics())))?,
     };
     let (t_base_laser, laser_why) =
         laser_on_robot(&collected.tf_static, &odometry.base_frame, laser_frame);
@@ -269,7 +275,9 @@ pub fn load_rosbag(
             odometry.poses.len(),
             odometry.source
         ),
-        format!("{no_returns} readings are no-returns (inf, NaN or outside [range_min, range_max])"),
+        format!(
+            "{no_returns} readings are no-returns (inf, NaN or outside [range_min, range_max])"
+        ),
         format!("{repaired} time stamps repaired"),
         format!(
             "laser at {:?} (x m, y m, yaw rad) on the robot ({laser_why})",
@@ -419,7 +427,11 @@ fn static_chain<'a>(tf_static: &'a [Transform], laser_frame: &'a str) -> Vec<(&'
 }
 
 /// `T_base_laser` from the static transforms, and how it was found.
-fn laser_on_robot(tf_static: &[Transform], base_frame: &str, laser_frame: &str) -> (Rigid3, String) {
+fn laser_on_robot(
+    tf_static: &[Transform],
+    base_frame: &str,
+    laser_frame: &str,
+) -> (Rigid3, String) {
     match static_chain(tf_static, laser_frame)
         .into_iter()
         .find(|(f, _)| *f == base_frame)
@@ -428,7 +440,9 @@ fn laser_on_robot(tf_static: &[Transform], base_frame: &str, laser_frame: &str) 
         Some((_, t)) => (t, format!("/tf_static {base_frame} → {laser_frame}")),
         None => (
             Rigid3::identity(),
-            format!("no /tf_static chain {base_frame} → {laser_frame}: assumed at the robot centre"),
+            format!(
+                "no /tf_static chain {base_frame} → {laser_frame}: assumed at the robot centre"
+            ),
         ),
     }
 }
@@ -462,7 +476,10 @@ fn odometry_from_tf(
         .collect();
     Ok(BagOdometry {
         time_s: transforms.iter().map(|t| t.stamp_s).collect(),
-        poses: transforms.iter().map(|t| t.t_frame_child.to_rigid2()).collect(),
+        poses: transforms
+            .iter()
+            .map(|t| t.t_frame_child.to_rigid2())
+            .collect(),
         base_frame: base.to_string(),
         source: format!("/tf {parent} → {base}"),
     })
@@ -522,7 +539,10 @@ mod tests {
 
     #[test]
     fn rep117_out_of_range_readings_are_no_returns() {
-        let s = to_scan2d(&scan(vec![0.05, 1.0, 10.0, 10.5, f32::INFINITY, f32::NAN]), 1.0);
+        let s = to_scan2d(
+            &scan(vec![0.05, 1.0, 10.0, 10.5, f32::INFINITY, f32::NAN]),
+            1.0,
+        );
         let pts = s.points_robot(&Rigid2::identity());
         // 1.0 and exactly range_max are returns; 0.05, 10.5 and inf are no-returns.
         assert_eq!(pts.beams, vec![1, 2]);
@@ -558,7 +578,11 @@ mod tests {
             tf_static: vec![tf("base_link", "laser", 0.1)],
             ..Collected::default()
         };
-        c.tf = vec![tf("odom", "base_link", 1.0), tf("map", "odom", 5.0), tf("odom", "base_link", 2.0)];
+        c.tf = vec![
+            tf("odom", "base_link", 1.0),
+            tf("map", "odom", 5.0),
+            tf("odom", "base_link", 2.0),
+        ];
         let o = odometry_from_tf(Path::new("x"), &c, "laser").unwrap();
         assert_eq!(o.base_frame, "base_link");
         assert_eq!(o.source, "/tf odom → base_link");

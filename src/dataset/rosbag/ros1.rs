@@ -88,7 +88,9 @@ fn record_at(bytes: &[u8], at: usize) -> std::result::Result<(Record<'_>, usize)
     let header = bytes.get(at + 4..header_end).ok_or_else(|| cut("header"))?;
     let data_len = u32_at(bytes, header_end).ok_or_else(|| cut("data length"))? as usize;
     let data_end = header_end + 4 + data_len;
-    let data = bytes.get(header_end + 4..data_end).ok_or_else(|| cut("data"))?;
+    let data = bytes
+        .get(header_end + 4..data_end)
+        .ok_or_else(|| cut("data"))?;
     let fields = parse_fields(header).map_err(|e| format!("record at byte {at}: {e}"))?;
     Ok((Record { fields, data }, data_end))
 }
@@ -148,8 +150,10 @@ fn read_bytes(bytes: &[u8], sink: &mut Collected) -> std::result::Result<(), Str
         let (record, next) = record_at(bytes, at)?;
         match record.op() {
             Some(OP_CHUNK) => {
-                let chunk = decompress_chunk(&record).map_err(|e| format!("chunk at byte {at}: {e}"))?;
-                read_chunk(&chunk, &mut connections, sink).map_err(|e| format!("chunk at byte {at}: {e}"))?;
+                let chunk =
+                    decompress_chunk(&record).map_err(|e| format!("chunk at byte {at}: {e}"))?;
+                read_chunk(&chunk, &mut connections, sink)
+                    .map_err(|e| format!("chunk at byte {at}: {e}"))?;
             }
             Some(OP_CONNECTION) => {
                 connection(&record, &mut connections)?;
@@ -239,11 +243,19 @@ pub(crate) mod write {
         let conn = 0u32.to_le_bytes();
         record(
             &mut chunk,
-            &[("op", &[0x07]), ("conn", &conn), ("topic", topic.as_bytes())],
+            &[
+                ("op", &[0x07]),
+                ("conn", &conn),
+                ("topic", topic.as_bytes()),
+            ],
             &conn_data,
         );
         for m in messages {
-            record(&mut chunk, &[("op", &[0x02]), ("conn", &conn), ("time", &[0; 8])], m);
+            record(
+                &mut chunk,
+                &[("op", &[0x02]), ("conn", &conn), ("time", &[0; 8])],
+                m,
+            );
         }
         let size = (chunk.len() as u32).to_le_bytes();
         let packed = match compression {
@@ -259,13 +271,25 @@ pub(crate) mod write {
         let mut chunk_record = Vec::new();
         record(
             &mut chunk_record,
-            &[("op", &[0x05]), ("compression", compression.as_bytes()), ("size", &size)],
+            &[
+                ("op", &[0x05]),
+                ("compression", compression.as_bytes()),
+                ("size", &size),
+            ],
             &packed,
         );
         let mut header_len = Vec::new();
-        record(&mut header_len, &[("op", &[0x03]), ("index_pos", &[0; 8])], &[]);
+        record(
+            &mut header_len,
+            &[("op", &[0x03]), ("index_pos", &[0; 8])],
+            &[],
+        );
         let index_pos = (out.len() + header_len.len() + chunk_record.len()) as u64;
-        record(&mut out, &[("op", &[0x03]), ("index_pos", &index_pos.to_le_bytes())], &[]);
+        record(
+            &mut out,
+            &[("op", &[0x03]), ("index_pos", &index_pos.to_le_bytes())],
+            &[],
+        );
         out.extend(chunk_record);
         out
     }
@@ -295,7 +319,10 @@ mod tests {
             let mut c = Collected::default();
             read_bytes(&bytes, &mut c).unwrap();
             assert_eq!(c.types["/odom"], "nav_msgs/Odometry");
-            let xs: Vec<f64> = c.odometry["/odom"].iter().map(|o| o.pose.translation.x).collect();
+            let xs: Vec<f64> = c.odometry["/odom"]
+                .iter()
+                .map(|o| o.pose.translation.x)
+                .collect();
             assert_eq!(xs, vec![1.0, 2.0], "{compression}");
         }
     }
