@@ -105,6 +105,29 @@ fn aces_bags_read_the_same_scans_as_the_carmen_log() {
     };
     assert_eq!((time_s.len(), poses.len()), (7375, 7375));
     assert_eq!(mcap.t_robot_lidar, gridslam::geometry::Rigid2::identity());
+    // The bag's /odom is the log's ODOM: the same poses as the CARMEN reader's ODOM option.
+    let config = DatasetConfig {
+        carmen_odometry: gridslam::dataset::CarmenOdometry::Odom,
+        ..DatasetConfig::default()
+    };
+    let carmen_odom = gridslam::dataset::load_carmen_with(
+        &common::real_data("carmen/radish_slamevaluation/aces.clf.bz2"),
+        &config,
+    )
+    .unwrap();
+    let OdometrySource::Poses {
+        time_s: t_carmen,
+        poses: p_carmen,
+    } = &carmen_odom.odometry
+    else {
+        panic!("poses expected");
+    };
+    assert_eq!(t_carmen.len(), time_s.len());
+    for ((tb, pb), (tc, pc)) in time_s.iter().zip(poses).zip(t_carmen.iter().zip(p_carmen)) {
+        assert!((tb - tc).abs() < 1e-6);
+        assert!((pb.translation - pc.translation).norm() < 1e-9);
+        assert!((pb.yaw() - pc.yaw()).abs() < 1e-9);
+    }
 }
 
 #[test]

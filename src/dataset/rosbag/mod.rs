@@ -550,6 +550,28 @@ mod tests {
         assert_eq!(s.beam_angle_rad(2), 0.0);
     }
 
+    #[test]
+    fn float32_beam_angles_are_recovered_in_double_precision() {
+        let pi = std::f64::consts::PI;
+        let mut s = scan(vec![1.0; 180]);
+        s.angle_min_rad = (-pi / 2.0) as f32;
+        s.angle_increment_rad = (pi / 180.0) as f32;
+        let (start, step) = beam_angles_rad(&s);
+        assert_eq!(step, pi / 180.0);
+        assert!((start + pi / 2.0).abs() < 1e-15, "{start}");
+        // Hokuyo UTM-30LX: 0.25° steps from -135°.
+        s.angle_min_rad = (-0.75 * pi) as f32;
+        s.angle_increment_rad = (pi / 720.0) as f32;
+        assert_eq!(beam_angles_rad(&s), (-540.0 * (pi / 720.0), pi / 720.0));
+        // Not a whole fraction of π: the float32 values stand.
+        s.angle_increment_rad = 0.0043;
+        s.angle_min_rad = -2.0862138;
+        assert_eq!(
+            beam_angles_rad(&s),
+            (f64::from(-2.0862138f32), f64::from(0.0043f32))
+        );
+    }
+
     fn tf(parent: &str, child: &str, x: f64) -> Transform {
         Transform {
             stamp_s: 0.0,
