@@ -251,7 +251,7 @@ pub fn load_rosbag(
     )?;
     let odometry = match odom_topic {
         Some(topic) => odometry_from_topic(path, topic, &collected.odometry[topic])?,
-        None => odometry_from_tf(path, &collected, laser_frame)
+        None => odometry_from_tf(&collected, laser_frame)
             .map_err(|e| Error::file(path, format!("{e} (the bag's topics: {})", all_topics())))?,
     };
     let (t_base_laser, laser_why) =
@@ -377,6 +377,7 @@ fn beam_angles_rad(s: &LaserScan) -> (f64, f64) {
 }
 
 /// Odometry poses and where they came from.
+#[derive(Debug)]
 struct BagOdometry {
     time_s: Vec<f64>,
     poses: Vec<Rigid2>,
@@ -451,7 +452,6 @@ fn laser_on_robot(
 /// static ancestors (the nearest such frame is the robot frame, its parent the odometry
 /// frame).
 fn odometry_from_tf(
-    _path: &Path,
     collected: &Collected,
     laser_frame: &str,
 ) -> std::result::Result<BagOdometry, String> {
@@ -605,13 +605,13 @@ mod tests {
             tf("map", "odom", 5.0),
             tf("odom", "base_link", 2.0),
         ];
-        let o = odometry_from_tf(Path::new("x"), &c, "laser").unwrap();
+        let o = odometry_from_tf(&c, "laser").unwrap();
         assert_eq!(o.base_frame, "base_link");
         assert_eq!(o.source, "/tf odom → base_link");
         assert_eq!(o.poses.len(), 2);
         assert_eq!(o.poses[1].x(), 2.0);
         c.tf.clear();
-        let e = odometry_from_tf(Path::new("x"), &c, "laser").unwrap_err();
+        let e = odometry_from_tf(&c, "laser").unwrap_err();
         assert!(e.contains("laser → base_link"), "{e}");
     }
 }

@@ -234,7 +234,7 @@ pub(crate) mod write {
         out.extend(data);
     }
 
-    /// A bag with one chunk (`compression`: none or lz4) of one connection and its messages.
+    /// A bag with one chunk (`compression`: none, lz4 or bz2) of one connection and its messages.
     pub fn bag(topic: &str, msg_type: &str, messages: &[Vec<u8>], compression: &str) -> Vec<u8> {
         let mut chunk = Vec::new();
         let mut conn_data = Vec::new();
@@ -262,6 +262,12 @@ pub(crate) mod write {
             "lz4" => {
                 use std::io::Write;
                 let mut enc = lz4_flex::frame::FrameEncoder::new(Vec::new());
+                enc.write_all(&chunk).unwrap();
+                enc.finish().unwrap()
+            }
+            "bz2" => {
+                use std::io::Write;
+                let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::fast());
                 enc.write_all(&chunk).unwrap();
                 enc.finish().unwrap()
             }
@@ -312,8 +318,8 @@ mod tests {
     }
 
     #[test]
-    fn reads_plain_and_lz4_chunks() {
-        for compression in ["none", "lz4"] {
+    fn reads_plain_lz4_and_bz2_chunks() {
+        for compression in ["none", "lz4", "bz2"] {
             let msgs = vec![odom_message(1.0), odom_message(2.0)];
             let bytes = write::bag("/odom", "nav_msgs/Odometry", &msgs, compression);
             let mut c = Collected::default();
