@@ -641,7 +641,7 @@ mod tests {
             status: "bad.clf: line 3: FLASER has 2 fields, expected 11".into(),
             ..BatchRow::default()
         };
-        let csv = format_csv(&[row.clone()]);
+        let csv = format_csv(std::slice::from_ref(&row));
         assert!(
             csv.contains("\"bad.clf: line 3: FLASER has 2 fields, expected 11\""),
             "{csv}"

@@ -176,7 +176,7 @@ impl<'a> Reader<'a> {
         let t = self.f64s::<3>()?;
         let q = self.f64s::<4>()?;
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm.is_finite() && norm > 1e-6) || !t.iter().all(|v| v.is_finite()) {
+        if !(norm.is_finite() && norm > 1e-6 && t.iter().all(|v| v.is_finite())) {
             return Err(format!(
                 "a pose is not finite or its quaternion is zero: {t:?} {q:?}"
             ));
@@ -296,7 +296,7 @@ pub(crate) mod encode {
 
         fn align(&mut self, n: usize) {
             if self.wire == Wire::Cdr {
-                while (self.data.len() - 4) % n != 0 {
+                while !(self.data.len() - 4).is_multiple_of(n) {
                     self.data.push(0xAA);
                 }
             }
@@ -351,7 +351,7 @@ mod tests {
     fn scan_bytes(wire: Wire) -> Vec<u8> {
         let mut w = Writer::new(wire);
         w.header(976052858, 404_130_000, "laser");
-        for v in [-1.5707964f32, 1.5533431, 0.017453292, 0.0, 0.0, 0.0, 81.82] {
+        for v in [-1.5707964f32, 1.553_343, 0.017453292, 0.0, 0.0, 0.0, 81.82] {
             w.f32(v);
         }
         w.u32(3);

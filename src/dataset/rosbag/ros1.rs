@@ -17,9 +17,12 @@ const OP_BAG_HEADER: u8 = 0x03;
 const OP_CHUNK: u8 = 0x05;
 const OP_CONNECTION: u8 = 0x07;
 
+/// A header field: (name, value).
+type Field<'a> = (&'a [u8], &'a [u8]);
+
 /// One record: its header fields and data.
 struct Record<'a> {
-    fields: Vec<(&'a [u8], &'a [u8])>,
+    fields: Vec<Field<'a>>,
     data: &'a [u8],
 }
 
@@ -58,7 +61,7 @@ fn u32_at(bytes: &[u8], at: usize) -> Option<u32> {
 }
 
 /// `name=value` fields of a record header (or of a connection record's data).
-fn parse_fields(mut bytes: &[u8]) -> std::result::Result<Vec<(&[u8], &[u8])>, String> {
+fn parse_fields(mut bytes: &[u8]) -> std::result::Result<Vec<Field<'_>>, String> {
     let mut fields = Vec::new();
     while !bytes.is_empty() {
         let len = u32_at(bytes, 0).ok_or("a header field length is cut off")? as usize;
