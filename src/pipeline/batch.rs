@@ -464,12 +464,21 @@ fn run_one(input: &BatchInput, target: &Path, config: &Config) -> Result<()> {
         InputKind::Ece276a => {
             let out = OutputDir::create(target, &[&input.path])?;
             for n in dataset::ece276a::find_indices(&input.path)? {
+                let dir = out.file(&n.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+                if !dataset::ece276a::hokuyo_path(&input.path, n).exists() {
+                    crate::pipeline::odometry_only::run_odometry_only(
+                        &input.path,
+                        n,
+                        config,
+                        &dir,
+                    )?;
+                    continue;
+                }
                 let mut timer = StageTimer::new();
                 let data = timer.time("load", || {
                     dataset::load_ece276a_with(&input.path, n, &config.dataset)
                 })?;
-                let dir = out.file(&n.to_string());
-                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 process_dataset(data, config, &dir, timer, false)?;
             }
             out.commit().map(drop)

@@ -4,4 +4,5 @@ pub mod batch;
 pub mod icp_warmup;
 pub mod kitti;
 pub mod loop_closing;
+pub mod odometry_only;
 pub mod run2d;

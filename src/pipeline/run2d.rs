@@ -146,12 +146,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 None => dataset::ece276a::find_indices(&args.input)?,
             };
             for n in indices {
+                let dir = out.file(&n.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+                if !dataset::ece276a::hokuyo_path(&args.input, n).exists() {
+                    use crate::pipeline::odometry_only::{run_odometry_only, warning};
+                    eprintln!("warning: {}", warning(&args.input, n));
+                    run_odometry_only(&args.input, n, &config, &dir)?;
+                    continue;
+                }
                 let mut timer = StageTimer::new();
                 let data = timer.time("load", || {
                     dataset::load_ece276a_with(&args.input, n, &config.dataset)
                 })?;
-                let dir = out.file(&n.to_string());
-                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
                 if args.rerun.is_some() {
                     recorded.push(run);
