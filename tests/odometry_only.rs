@@ -62,3 +62,46 @@ fn shared_ece276a_data_runs_odometry_only() {
         assert_eq!(report["encoder_readings"], encoders.time_stamps.len());
     }
 }
+
+/// With the Kinect images there (a simulated recording whose Hokuyo file is removed), the
+/// odometry-only run also paints the floor texture along the odometry.
+#[test]
+fn kinect_images_give_a_texture_along_the_odometry() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    let gridslam = |args: &[&std::ffi::OsStr]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_gridslam"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    gridslam(&[
+        "simulate".as_ref(),
+        "--out".as_ref(),
+        sim.as_os_str(),
+        "--duration".as_ref(),
+        "10".as_ref(),
+    ]);
+    std::fs::remove_file(sim.join("data/Hokuyo20.npz")).unwrap();
+    let out = dir.path().join("out");
+    let o = gridslam(&[
+        "run".as_ref(),
+        sim.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_eq!(String::from_utf8_lossy(&o.stderr).lines().count(), 1);
+    let png = image::open(out.join("20/texture_odometry.png"))
+        .unwrap()
+        .to_rgb8();
+    // Painted cells are coloured; the rest of the grid is white.
+    let painted = png.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    assert!(painted > 1000, "{painted} painted pixels");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("20/report.json")).unwrap())
+            .unwrap();
+    assert!(report["texture_frames"].as_u64().unwrap() > 100);
+}
