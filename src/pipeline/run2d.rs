@@ -112,6 +112,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
         Some(FormatArg::Rosbag) => DatasetFormat::Rosbag,
         None => dataset::detect_format(&args.input)?,
     };
+    if args.dataset.is_some() && format != DatasetFormat::Ece276a {
+        return Err(Error::file(
+            &args.input,
+            "--dataset N applies to ECE 276A folders only; this input has no dataset index",
+        ));
+    }
     let out = OutputDir::create(&args.out, &[&args.input])?;
     // Finished runs kept for the recording (only with --rerun).
     let mut recorded: Vec<SlamRun> = Vec::new();
