@@ -22,6 +22,8 @@ struct Cli {
 enum Command {
     /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
     Run(run::RunArgs),
+    /// Run every dataset under a folder, each into OUT/NAME/, with summary.csv and summary.md.
+    Batch(crate::pipeline::batch::BatchArgs),
     /// Print the default configuration (TOML, documented).
     Config,
     /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
@@ -53,6 +55,7 @@ pub fn main() {
     let cli = Cli::parse();
     let result: crate::Result<()> = match &cli.command {
         Command::Run(args) => run::run(args),
+        Command::Batch(args) => crate::pipeline::batch::run_batch(args),
         Command::Config => crate::config::run_config(),
         Command::Kitti(args) => kitti::run_kitti(args),
         Command::Icp(args) => crate::pipeline::icp_warmup::run_icp(args),

@@ -16,6 +16,8 @@ pub enum FormatArg {
     Ece276a,
     /// CARMEN log (`.clf`, `.log`, optionally `.bz2` / `.gz`).
     Carmen,
+    /// ROS 1 `.bag`, or ROS 2 bag folder (`metadata.yaml`) / `.mcap` / `.db3` file.
+    Rosbag,
 }
 
 /// Command-line arguments of `gridslam run`.
@@ -38,6 +40,12 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// ROS bag: the sensor_msgs/LaserScan topic (default: the only one).
+    #[arg(long)]
+    pub scan_topic: Option<String>,
+    /// ROS bag: the nav_msgs/Odometry topic (default: the only one; none: odom → base /tf).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
     /// Write an interactive rerun recording (needs the `rerun` cargo feature).
     #[arg(long)]
     pub rerun: Option<PathBuf>,
@@ -51,8 +59,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let format = match args.format {
         Some(FormatArg::Ece276a) => DatasetFormat::Ece276a,
         Some(FormatArg::Carmen) => DatasetFormat::Carmen,
+        Some(FormatArg::Rosbag) => DatasetFormat::Rosbag,
         None => dataset::detect_format(&args.input)?,
     };
+    if args.dataset.is_some() && format != DatasetFormat::Ece276a {
+        return Err(Error::file(
+            &args.input,
+            "--dataset N applies to ECE 276A folders only; this input has no dataset index",
+        ));
+    }
     let out = OutputDir::create(&args.out, &[&args.input])?;
     // Finished runs kept for the recording (only with --rerun).
     let mut recorded: Vec<SlamRun> = Vec::new();
@@ -67,18 +82,38 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 recorded.push(run);
             }
         }
+        DatasetFormat::Rosbag => {
+            let options = dataset::rosbag::RosbagOptions {
+                scan_topic: args.scan_topic.clone(),
+                odom_topic: args.odom_topic.clone(),
+            };
+            let mut timer = StageTimer::new();
+            let data = timer.time("load", || {
+                dataset::rosbag::load_rosbag(&args.input, &options, &config.dataset)
+            })?;
+            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
+            if args.rerun.is_some() {
+                recorded.push(run);
+            }
+        }
         DatasetFormat::Ece276a => {
             let indices = match args.dataset {
                 Some(n) => vec![n],
                 None => dataset::ece276a::find_indices(&args.input)?,
             };
             for n in indices {
+                let dir = out.file(&n.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+                if !dataset::ece276a::hokuyo_path(&args.input, n).exists() {
+                    use crate::pipeline::odometry_only::{run_odometry_only, warning};
+                    eprintln!("warning: {}", warning(&args.input, n));
+                    run_odometry_only(&args.input, n, &config, &dir)?;
+                    continue;
+                }
                 let mut timer = StageTimer::new();
                 let data = timer.time("load", || {
                     dataset::load_ece276a_with(&args.input, n, &config.dataset)
                 })?;
-                let dir = out.file(&n.to_string());
-                std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
                 if args.rerun.is_some() {
                     recorded.push(run);
