@@ -4,6 +4,7 @@ use crate::base::out_dir::check_target;
 use crate::dataset::kitti::FrameRange;
 use crate::error::{Error, Result};
 
+use crate::outputs::progress::Progress;
 use crate::pipeline::kitti::*;
 use std::path::PathBuf;
 
@@ -39,6 +40,9 @@ pub struct KittiArgs {
     /// `gridslam config`; unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
     /// Write an interactive rerun recording (needs the `rerun` cargo feature).
     #[arg(long)]
     pub rerun: Option<PathBuf>,
@@ -66,6 +70,7 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
         // The recording shows the global map too.
         build_map: args.out.is_some() || args.rerun.is_some(),
         config,
+        progress: Progress::new(&sequence_name(&args.seq_dir), !args.quiet),
     };
     let run = run_sequence(&args.seq_dir, &options)?;
     let out = match &args.out {
@@ -129,4 +134,13 @@ pub fn run_kitti(args: &KittiArgs) -> Result<()> {
         println!("outputs in {}", out.display());
     }
     Ok(())
+}
+
+/// `kitti 00` for `.../sequences/00`.
+fn sequence_name(seq_dir: &std::path::Path) -> String {
+    let name = seq_dir.file_name().map_or_else(
+        || seq_dir.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    format!("kitti {name}")
 }

@@ -5,6 +5,7 @@ use crate::base::out_dir::{OutputDir, check_target};
 use crate::config::Config;
 use crate::dataset::{self, DatasetFormat};
 use crate::error::{Error, Result};
+use crate::outputs::progress::Progress;
 use crate::outputs::report::StageTimer;
 use crate::pipeline::run2d::{SlamRun, process_dataset};
 use std::path::PathBuf;
@@ -71,30 +72,46 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let out = OutputDir::create(&args.out, &[&args.input])?;
     // Finished runs kept for the recording (only with --rerun).
     let mut recorded: Vec<SlamRun> = Vec::new();
+    // One summary line per run and the sub-folder it wrote into (ECE 276A: `N/`).
+    let mut summaries: Vec<(String, Option<String>)> = Vec::new();
+    let input_name = args.input.file_name().map_or_else(
+        || args.input.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let timer_for = |label: &str| StageTimer::with_progress(Progress::new(label, !args.quiet));
+    let record = args.rerun.is_some();
+    let mut keep = |run: SlamRun, subfolder: Option<String>, summaries: &mut Vec<_>| {
+        summaries.push((summary_line(&run), subfolder));
+        if record {
+            recorded.push(run);
+        }
+    };
     match format {
         DatasetFormat::Carmen => {
-            let mut timer = StageTimer::new();
+            let mut timer = timer_for(&input_name);
             let data = timer.time("load", || {
                 dataset::load_carmen_with(&args.input, &config.dataset)
             })?;
-            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
-            if args.rerun.is_some() {
-                recorded.push(run);
-            }
+            keep(
+                process_dataset(data, &config, out.path(), timer, !args.quiet)?,
+                None,
+                &mut summaries,
+            );
         }
         DatasetFormat::Rosbag => {
             let options = dataset::rosbag::RosbagOptions {
                 scan_topic: args.scan_topic.clone(),
                 odom_topic: args.odom_topic.clone(),
             };
-            let mut timer = StageTimer::new();
+            let mut timer = timer_for(&input_name);
             let data = timer.time("load", || {
                 dataset::rosbag::load_rosbag(&args.input, &options, &config.dataset)
             })?;
-            let run = process_dataset(data, &config, out.path(), timer, !args.quiet)?;
-            if args.rerun.is_some() {
-                recorded.push(run);
-            }
+            keep(
+                process_dataset(data, &config, out.path(), timer, !args.quiet)?,
+                None,
+                &mut summaries,
+            );
         }
         DatasetFormat::Ece276a => {
             let indices = match args.dataset {
@@ -108,16 +125,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
                     use crate::pipeline::odometry_only::{run_odometry_only, warning};
                     eprintln!("warning: {}", warning(&args.input, n));
                     run_odometry_only(&args.input, n, &config, &dir)?;
+                    summaries.push((format!("ece276a-{n}: odometry only"), Some(n.to_string())));
                     continue;
                 }
-                let mut timer = StageTimer::new();
+                let mut timer = timer_for(&format!("ece276a-{n}"));
                 let data = timer.time("load", || {
                     dataset::load_ece276a_with(&args.input, n, &config.dataset)
                 })?;
                 let run = process_dataset(data, &config, &dir, timer, !args.quiet)?;
-                if args.rerun.is_some() {
-                    recorded.push(run);
-                }
+                keep(run, Some(n.to_string()), &mut summaries);
             }
         }
     }
@@ -131,7 +147,38 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let target = out.commit()?;
     if !args.quiet {
-        eprintln!("wrote {}", target.display());
+        for (line, subfolder) in &summaries {
+            let folder = match subfolder {
+                Some(sub) => target.join(sub),
+                None => target.clone(),
+            };
+            eprintln!("{line}; wrote {}", folder.display());
+        }
     }
     Ok(())
+}
+
+/// The end-of-run summary: scans, fallbacks, closures accepted / tried, per-stage seconds.
+fn summary_line(run: &SlamRun) -> String {
+    let report = &run.report;
+    let closures = run.loop_closing.as_ref().map_or(String::new(), |l| {
+        format!(
+            ", loop closures {} accepted / {} tried",
+            l.report.accepted, l.report.tried
+        )
+    });
+    let stages: Vec<String> = report
+        .stages
+        .0
+        .iter()
+        .map(|(name, seconds)| format!("{name} {seconds:.1}"))
+        .collect();
+    format!(
+        "{}: {} scans, {} ICP fallbacks{closures}; {} s ({:.1} s in all)",
+        run.dataset_name,
+        report.scans,
+        report.icp_fallbacks,
+        stages.join(", "),
+        report.total_seconds
+    )
 }

@@ -52,6 +52,8 @@ pub struct StageTimer {
     created: Instant,
     stages: Stages,
     running: Option<(String, Instant)>,
+    /// Shows the running stage (hidden by default).
+    progress: crate::outputs::progress::Progress,
 }
 
 impl Default for StageTimer {
@@ -67,13 +69,36 @@ impl StageTimer {
             created: Instant::now(),
             stages: Stages::default(),
             running: None,
+            progress: crate::outputs::progress::Progress::hidden(),
         }
+    }
+
+    /// [`StageTimer::new`] that shows each stage on `progress`.
+    pub fn with_progress(progress: crate::outputs::progress::Progress) -> Self {
+        Self {
+            progress,
+            ..Self::new()
+        }
+    }
+
+    /// The display the stages are shown on.
+    pub fn progress(&self) -> &crate::outputs::progress::Progress {
+        &self.progress
+    }
+
+    /// Starts stage `name` over `total` scans; the display becomes a bar advanced by the
+    /// returned handle.
+    pub fn start_counted(&mut self, name: &str, total: u64) -> indicatif::ProgressBar {
+        self.stop();
+        self.running = Some((name.to_string(), Instant::now()));
+        self.progress.counted(name, total)
     }
 
     /// Starts stage `name`, ending the running stage (if any) first.
     pub fn start(&mut self, name: &str) {
         self.stop();
         self.running = Some((name.to_string(), Instant::now()));
+        self.progress.stage(name);
     }
 
     /// Ends the running stage (no-op if none).
@@ -109,6 +134,7 @@ impl StageTimer {
     /// Stops the running stage and returns (stages, total seconds).
     pub fn finish(mut self) -> (Stages, f64) {
         self.stop();
+        self.progress.finish();
         let total = self.total_seconds();
         (self.stages, total)
     }

@@ -482,13 +482,15 @@ fn run_one(input: &BatchInput, target: &Path, config: &Config) -> Result<()> {
         }
         InputKind::Kitti => {
             use crate::pipeline::kitti;
-            let kitti_config = kitti::KittiConfig::default();
+            // The `[kitti]` section of the batch's configuration.
+            let kitti_config = config.kitti;
             let options = kitti::KittiRunOptions {
                 frames: None,
                 gt: kitti_poses(&input.path),
                 calib: None,
                 build_map: true,
                 config: kitti_config,
+                progress: Default::default(),
             };
             let run = kitti::run_sequence(&input.path, &options)?;
             kitti::write_outputs(&run, &input.path, &kitti_config, target).map(drop)

@@ -33,6 +33,9 @@ pub struct DemoArgs {
     /// iou_free, texture_error, seconds.
     #[arg(long)]
     pub json: bool,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// The demo's scores (the `--json` keys).
@@ -63,6 +66,8 @@ fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
 pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let out = OutputDir::create(&args.out, &[])?;
+    let progress = crate::outputs::progress::Progress::new("demo", !args.quiet);
+    progress.stage("simulate");
     let sim_config = SimConfig::default();
     let simulation = sim::simulate(&sim_config)?;
     let dataset_dir = out.file("dataset");
@@ -75,8 +80,14 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let data = crate::dataset::load_ece276a_with(&dataset_dir, index, &config.dataset)?;
     let run_dir = out.file("run");
     std::fs::create_dir_all(&run_dir).with_path(&run_dir)?;
-    let run =
-        crate::pipeline::run2d::process_dataset(data, &config, &run_dir, StageTimer::new(), false)?;
+    let run = crate::pipeline::run2d::process_dataset(
+        data,
+        &config,
+        &run_dir,
+        StageTimer::with_progress(progress.clone()),
+        false,
+    )?;
+    progress.stage("evaluate");
     let run_s = started.elapsed().as_secs_f64() - simulate_s;
 
     let gt = read_tum(&gt_dir.join("trajectory.tum"))?;
@@ -102,6 +113,7 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
         GridGeometry::of(best_map),
         &gt_dir,
     )?;
+    progress.finish();
     let target = out.commit()?;
     let report = DemoReport {
         ate_odometry_m,

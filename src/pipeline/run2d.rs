@@ -24,7 +24,7 @@ pub fn process_dataset(
     mut timer: StageTimer,
     progress: bool,
 ) -> Result<SlamRun> {
-    let mut run = slam(&data, config, &mut timer, progress)?;
+    let mut run = slam(&data, config, &mut timer)?;
     run.best_texture = timer.time("texture", || write_textures(&run, config, dir, progress))?;
     timer.time("outputs", || write_outputs(&run, dir))?;
     let (stages, total_seconds) = timer.finish();
@@ -35,12 +35,7 @@ pub fn process_dataset(
 }
 
 /// The SLAM stages proper, no file output.
-pub fn slam(
-    data: &Dataset2d,
-    config: &Config,
-    timer: &mut StageTimer,
-    progress: bool,
-) -> Result<SlamRun> {
+pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result<SlamRun> {
     let times_s: Vec<f64> = data.scans.iter().map(|s| s.logged_time_s).collect();
     let sync_times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
     let odometry = timer.time("odometry", || {
@@ -77,8 +72,8 @@ pub fn slam(
                 }
                 (map_odometry, icp_map.into_grid())
             });
-            timer.start("matching");
-            let matched = match_scans(&scans_robot, &odometry, config, progress, |i, pose| {
+            let bar = timer.start_counted("matching", scans_robot.len() as u64);
+            let matched = match_scans(&scans_robot, &odometry, config, &bar, |i, pose| {
                 // A closed receiver only means the map thread died; its join reports that.
                 pose_tx.send((i, *pose)).ok();
             });
@@ -172,7 +167,7 @@ pub fn match_scans(
     scans_robot: &[Vec<Point<2>>],
     odometry: &[Rigid2],
     config: &Config,
-    progress: bool,
+    bar: &indicatif::ProgressBar,
     mut on_pose: impl FnMut(usize, &Rigid2),
 ) -> MatchedScans {
     let mut matcher = ScanToMap::<2>::new(config.matching);
@@ -182,7 +177,6 @@ pub fn match_scans(
     // The last scan whose pose was measured (registered, or the first), the start of the
     // interval the calibration learns from next.
     let mut last_measured: Option<usize> = None;
-    let bar = crate::outputs::progress::bar(scans_robot.len() as u64, "matching", progress);
     for (i, scan) in scans_robot.iter().enumerate() {
         let predicted = match i {
             0 => odometry[0],
@@ -206,7 +200,6 @@ pub fn match_scans(
         poses.push(registered.pose);
         bar.inc(1);
     }
-    bar.finish_and_clear();
     MatchedScans {
         poses,
         fallbacks,

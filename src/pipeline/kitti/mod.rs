@@ -47,6 +47,8 @@ pub struct KittiRunOptions {
     /// Keep a global downsampled map for `map.ply` / `map_bev.png`.
     pub build_map: bool,
     pub config: KittiConfig,
+    /// Where the run shows its progress (hidden by default).
+    pub progress: crate::outputs::progress::Progress,
 }
 
 /// Reads the calibration: the given file, else `SEQ_DIR/calib.txt` when it exists.
@@ -132,7 +134,9 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
     let mut keyframes = Vec::new();
     let mut keyframe_selector = KeyframeSelector::new(&loop_config.keyframes);
     let vertical_offset_rad = config.vertical_correction_deg.to_radians();
+    let bar = options.progress.counted("odometry", scans.len() as u64);
     for scan in &scans {
+        bar.inc(1);
         let load_start = Instant::now();
         let non_finite_dropped = read_velodyne_bin_into(&scan.path, &mut bytes, &mut points)?;
         if config.vertical_correction {
@@ -164,6 +168,7 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
             load_s,
         });
     }
+    options.progress.stage("loop closure");
     let mut loop_closure_attempts = Vec::new();
     let loop_closure = if loop_config.enabled {
         let (corrected, closed) = close_loops(&poses_velo, &keyframes, loop_config)?;
@@ -173,6 +178,7 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
     } else {
         None
     };
+    options.progress.finish();
     let n = stats.len().max(1) as f64;
     let evaluation = gt_velo.map(|gt_velo| {
         let run = run_errors(&gt_velo, &poses_velo);
