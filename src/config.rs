@@ -30,7 +30,12 @@ impl Config {
             return Ok(Self::default());
         };
         let text = std::fs::read_to_string(path).with_path(path)?;
-        toml::from_str(&text).map_err(|e| Error::file(path, e.message()))
+        Self::from_toml_str(path, &text)
+    }
+
+    /// The defaults overridden by the TOML `text` (`path` only names the file in errors).
+    pub fn from_toml_str(path: &Path, text: &str) -> Result<Self> {
+        toml::from_str(text).map_err(|e| Error::file(path, e.message()))
     }
 
     /// The configuration as TOML with each field's documentation as a comment.

@@ -180,6 +180,12 @@ fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
 /// [`CarmenLog::check_odom_time_order`] for the streams used.
 pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
     let raw = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+    parse_log_bytes(path, &raw, repair)
+}
+
+/// [`read_log`] on the file's bytes already in memory (plain, bzip2 or gzip); `path` only
+/// names the file in errors.
+pub fn parse_log_bytes(path: &Path, raw: &[u8], repair: bool) -> Result<CarmenLog> {
     let mut parser = LogParser::new(path);
     if raw.starts_with(b"BZh") {
         let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
@@ -188,7 +194,7 @@ pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
         let decoder = flate2::read::MultiGzDecoder::new(&raw[..]);
         parse_streaming(&mut parser, decoder, "gzip")?;
     } else {
-        parser.text(&String::from_utf8_lossy(&raw))?;
+        parser.text(&String::from_utf8_lossy(raw))?;
     }
     Ok(parser.finish(repair))
 }

@@ -29,6 +29,12 @@ pub fn read_cloud(path: &Path) -> Result<Vec<Point<3>>> {
 /// An (N, 3) float64 `.npy` array, C or Fortran order, in metres.
 pub fn read_npy_cloud(path: &Path) -> Result<Vec<Point<3>>> {
     let bytes = std::fs::read(path).with_path(path)?;
+    parse_npy_cloud(path, &bytes)
+}
+
+/// [`read_npy_cloud`] on the file's bytes already in memory (`path` only names the file in
+/// errors).
+pub fn parse_npy_cloud(path: &Path, bytes: &[u8]) -> Result<Vec<Point<3>>> {
     let npy = npyz::NpyFile::new(&bytes[..]).with_path(path)?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 || shape[1] != 3 {
@@ -56,7 +62,17 @@ pub fn read_npy_cloud(path: &Path) -> Result<Vec<Point<3>>> {
 /// A (3, M) real matrix `variable` of a MAT-file, scaled by `scale` (e.g. 1e-3 for mm → m).
 pub fn read_mat_cloud(path: &Path, variable: &str, scale: f64) -> Result<Vec<Point<3>>> {
     let file = std::fs::File::open(path).with_path(path)?;
-    let mat = matfile::MatFile::parse(std::io::BufReader::new(file))
+    parse_mat_cloud(path, std::io::BufReader::new(file), variable, scale)
+}
+
+/// [`read_mat_cloud`] from any reader (`path` only names the file in errors).
+pub fn parse_mat_cloud(
+    path: &Path,
+    reader: impl std::io::Read,
+    variable: &str,
+    scale: f64,
+) -> Result<Vec<Point<3>>> {
+    let mat = matfile::MatFile::parse(reader)
         .map_err(|e| Error::file(path, format!("not a readable MAT-file: {e}")))?;
     let array = mat
         .find_by_name(variable)

@@ -182,7 +182,11 @@ fn check_finite<const R: usize>(npz: &NpzFile, name: &str, values: &[[f64; R]]) 
 
 /// Reads `Encoders{N}.npz`.
 pub fn read_encoders(path: &Path) -> Result<Encoders> {
-    let mut npz = NpzFile::open(path)?;
+    encoders_from_npz(NpzFile::open(path)?)
+}
+
+/// [`read_encoders`] from an archive already opened (e.g. [`NpzFile::from_bytes`]).
+pub fn encoders_from_npz(mut npz: NpzFile) -> Result<Encoders> {
     let counts = npz.columns_i16::<4>("counts")?;
     let time_stamps = npz.vector_f64("time_stamps")?;
     check_time_stamps(&npz, "time_stamps", &time_stamps)?;
@@ -199,7 +203,11 @@ pub fn read_encoders(path: &Path) -> Result<Encoders> {
 
 /// Reads `Imu{N}.npz`.
 pub fn read_imu(path: &Path) -> Result<Imu> {
-    let mut npz = NpzFile::open(path)?;
+    imu_from_npz(NpzFile::open(path)?)
+}
+
+/// [`read_imu`] from an archive already opened.
+pub fn imu_from_npz(mut npz: NpzFile) -> Result<Imu> {
     let angular_velocity = npz.columns_f64::<3>("angular_velocity")?;
     let linear_acceleration = npz.columns_f64::<3>("linear_acceleration")?;
     let time_stamps = npz.vector_f64("time_stamps")?;
@@ -219,7 +227,11 @@ pub fn read_imu(path: &Path) -> Result<Imu> {
 /// Reads `Hokuyo{N}.npz`. Ranges may hold NaN/inf or out-of-range values (invalid readings,
 /// dropped later); the geometry scalars must be finite and sensible.
 pub fn read_hokuyo(path: &Path) -> Result<Hokuyo> {
-    let mut npz = NpzFile::open(path)?;
+    hokuyo_from_npz(NpzFile::open(path)?)
+}
+
+/// [`read_hokuyo`] from an archive already opened.
+pub fn hokuyo_from_npz(mut npz: NpzFile) -> Result<Hokuyo> {
     let hokuyo = Hokuyo {
         angle_min: npz.scalar_f64("angle_min")?,
         angle_max: npz.scalar_f64("angle_max")?,
@@ -263,7 +275,11 @@ pub fn read_hokuyo(path: &Path) -> Result<Hokuyo> {
 
 /// Reads `Kinect{N}.npz` (the frame times; the images are PNG files).
 pub fn read_kinect(path: &Path) -> Result<Kinect> {
-    let mut npz = NpzFile::open(path)?;
+    kinect_from_npz(NpzFile::open(path)?)
+}
+
+/// [`read_kinect`] from an archive already opened.
+pub fn kinect_from_npz(mut npz: NpzFile) -> Result<Kinect> {
     let kinect = Kinect {
         disparity_time_stamps: npz.vector_f64("disparity_time_stamps")?,
         rgb_time_stamps: npz.vector_f64("rgb_time_stamps")?,

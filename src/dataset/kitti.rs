@@ -143,6 +143,12 @@ pub fn read_velodyne_bin_into(
     std::fs::File::open(path)
         .and_then(|mut f| f.read_to_end(bytes))
         .with_path(path)?;
+    parse_velodyne_bin(path, bytes, points)
+}
+
+/// [`read_velodyne_bin_into`] on the file's bytes already in memory (`path` only names the
+/// file in errors).
+pub fn parse_velodyne_bin(path: &Path, bytes: &[u8], points: &mut Vec<Point<3>>) -> Result<usize> {
     if !bytes.len().is_multiple_of(16) {
         return Err(Error::file(
             path,
@@ -221,6 +227,11 @@ fn parse_3x4(values: &[&str]) -> std::result::Result<Rigid3, String> {
 /// Reads a KITTI pose file: one row-major 3×4 pose per non-empty line (line i = frame i).
 pub fn read_poses(path: &Path) -> Result<Vec<Rigid3>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
+    parse_poses(path, &text)
+}
+
+/// [`read_poses`] on text already in memory (`path` only names the file in errors).
+pub fn parse_poses(path: &Path, text: &str) -> Result<Vec<Rigid3>> {
     let mut poses = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -263,6 +274,11 @@ pub fn write_poses(path: &Path, poses: &[Rigid3]) -> Result<()> {
 /// `Tr · Tr⁻¹` is the identity to machine precision.
 pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
     let text = std::fs::read_to_string(path).with_path(path)?;
+    parse_calib_tr(path, &text)
+}
+
+/// [`read_calib_tr`] on text already in memory (`path` only names the file in errors).
+pub fn parse_calib_tr(path: &Path, text: &str) -> Result<Rigid3> {
     for (i, line) in text.lines().enumerate() {
         let mut tokens = line.split_whitespace();
         if tokens.next() == Some("Tr:") {
@@ -281,6 +297,11 @@ pub fn read_calib_tr(path: &Path) -> Result<Rigid3> {
 /// Reads `times.txt`: one timestamp (s) per line.
 pub fn read_times(path: &Path) -> Result<Vec<f64>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
+    parse_times(path, &text)
+}
+
+/// [`read_times`] on text already in memory (`path` only names the file in errors).
+pub fn parse_times(path: &Path, text: &str) -> Result<Vec<f64>> {
     let mut times = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();

@@ -79,9 +79,14 @@ pub struct RelationsReport {
 /// rad, rad, rad). Blank lines and lines starting with `#` are skipped.
 pub fn read_relations(path: &Path) -> Result<Vec<Relation>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
+    parse_relations(path, &text)
+}
+
+/// [`read_relations`] on text already in memory (`path` only names the file in errors).
+pub fn parse_relations(path: &Path, text: &str) -> Result<Vec<Relation>> {
     let mut relations = Vec::new();
     for (_, values) in
-        crate::dataset::numeric::parse_rows::<8>(path, &text, "t1 t2 x y z roll pitch yaw")?
+        crate::dataset::numeric::parse_rows::<8>(path, text, "t1 t2 x y z roll pitch yaw")?
     {
         relations.push(Relation::from_xyz_rpy(
             values[0],

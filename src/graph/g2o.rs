@@ -30,19 +30,24 @@ pub enum AnyG2o {
 /// Reads a file whose dimension is told by its first vertex or edge tag.
 pub fn read_g2o_any(path: &Path) -> Result<AnyG2o> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+    parse_g2o_any(path, &text)
+}
+
+/// [`read_g2o_any`] on text already in memory (`path` only names the file in errors).
+pub fn parse_g2o_any(path: &Path, text: &str) -> Result<AnyG2o> {
     for line in text.lines() {
         match line.split_whitespace().next() {
             Some("VERTEX_SE2" | "EDGE_SE2") => {
-                return parse_g2o::<Se2>(path, &text).map(AnyG2o::Se2);
+                return parse_g2o::<Se2>(path, text).map(AnyG2o::Se2);
             }
             Some("VERTEX_SE3:QUAT" | "EDGE_SE3:QUAT") => {
-                return parse_g2o::<Se3>(path, &text).map(AnyG2o::Se3);
+                return parse_g2o::<Se3>(path, text).map(AnyG2o::Se3);
             }
             _ => {}
         }
     }
     // No known tag before the end: let the parser report the first unknown one (or emptiness).
-    parse_g2o::<Se2>(path, &text).map(AnyG2o::Se2)
+    parse_g2o::<Se2>(path, text).map(AnyG2o::Se2)
 }
 
 /// Reads a g2o file of group G.

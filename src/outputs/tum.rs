@@ -51,9 +51,14 @@ pub fn write_tum_2d(path: &Path, times_s: &[f64], poses: &[Rigid2]) -> Result<()
 /// have 8 finite numbers.
 pub fn read_tum(path: &Path) -> Result<Vec<StampedPose>> {
     let text = std::fs::read_to_string(path).with_path(path)?;
+    parse_tum(path, &text)
+}
+
+/// [`read_tum`] on text already in memory (`path` only names the file in errors).
+pub fn parse_tum(path: &Path, text: &str) -> Result<Vec<StampedPose>> {
     let mut poses = Vec::new();
     for (line_no, values) in
-        crate::dataset::numeric::parse_rows::<8>(path, &text, "t x y z qx qy qz qw")?
+        crate::dataset::numeric::parse_rows::<8>(path, text, "t x y z qx qy qz qw")?
     {
         let qn = (values[4..8].iter().map(|v| v * v).sum::<f64>()).sqrt();
         if qn < 1e-9 {

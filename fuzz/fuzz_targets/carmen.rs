@@ -1,0 +1,20 @@
+//! CARMEN logs (plain, bzip2, gzip): `dataset::carmen::parse_log_bytes` with and without the
+//! time-stamp repair, then the time-order checks and the numeric PARAM lookups the loader uses.
+#![no_main]
+use gridslam::dataset::carmen::{self, LaserKind};
+use libfuzzer_sys::fuzz_target;
+use std::path::Path;
+
+fuzz_target!(|data: &[u8]| {
+    let path = Path::new("fuzz.clf");
+    for repair in [false, true] {
+        if let Ok(log) = carmen::parse_log_bytes(path, data, repair) {
+            let _ = log.check_odom_time_order(path);
+            let _ = log.check_laser_time_order(path, LaserKind::Flaser);
+            let _ = log.check_laser_time_order(path, LaserKind::RobotLaser1);
+            for name in ["robot_front_laser_max", "robot_frontlaser_offset"] {
+                let _ = log.param_f64(path, name);
+            }
+        }
+    }
+});
