@@ -3,6 +3,7 @@
 
 use crate::error::{Error, Result, WithPath};
 use crate::geometry::Point;
+use std::io::Read;
 use std::path::Path;
 
 /// Reads a cloud by extension: `.npy` (metres) or `.mat` (millimetres, converted to metres).
@@ -72,24 +73,26 @@ pub fn parse_mat_cloud(
     variable: &str,
     scale: f64,
 ) -> Result<Vec<Point<3>>> {
-    let mat = matfile::MatFile::parse(reader)
-        .map_err(|e| Error::file(path, format!("not a readable MAT-file: {e}")))?;
-    let array = mat
-        .find_by_name(variable)
+    let mut bytes = Vec::new();
+    let mut reader = reader;
+    reader.read_to_end(&mut bytes).with_path(path)?;
+    let array = crate::dataset::mat::find_matrix(&bytes, variable)
+        .map_err(|e| Error::file(path, format!("not a readable MAT-file: {e}")))?
         .ok_or_else(|| Error::file(path, format!("no variable \"{variable}\"")))?;
-    let size = array.size();
+    let size = &array.dims;
     if size.len() != 2 || size[0] != 3 {
         return Err(Error::file(
             path,
             format!("variable \"{variable}\" has size {size:?}, expected (3, M)"),
         ));
     }
-    let matfile::NumericData::Double { real, .. } = array.data() else {
+    if array.class != crate::dataset::mat::CLASS_DOUBLE {
         return Err(Error::file(
             path,
             format!("variable \"{variable}\" is not a double matrix"),
         ));
-    };
+    }
+    let real = &array.real;
     // MATLAB stores column-major: column j is point j.
     Ok(real
         .chunks_exact(3)

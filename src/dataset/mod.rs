@@ -9,6 +9,7 @@ pub mod carmen;
 pub mod clouds;
 pub mod ece276a;
 pub mod kitti;
+pub mod mat;
 pub mod npz;
 pub mod numeric;
 

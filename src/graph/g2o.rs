@@ -81,6 +81,7 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
         let rest: Vec<&str> = tokens.collect();
         if tag == G::VERTEX_TAG {
             let (id, fields) = parse_fields(&rest, 1, G::POSE_FIELDS)
+                .and_then(|(id, f)| check_quaternion(&f).map(|()| (id, f)))
                 .map_err(|m| bad(line_no, format!("{tag}: {m}")))?;
             if vertices
                 .insert(id[0], (line_no, G::pose_from_fields(&fields)))
@@ -93,6 +94,7 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
             }
         } else if tag == G::EDGE_TAG {
             let (ids, fields) = parse_fields(&rest, 2, G::POSE_FIELDS + info_fields)
+                .and_then(|(ids, f)| check_quaternion(&f[..G::POSE_FIELDS]).map(|()| (ids, f)))
                 .map_err(|m| bad(line_no, format!("{tag}: {m}")))?;
             let information = information_from_upper::<G>(&fields[G::POSE_FIELDS..]);
             if G::information_sqrt(&information).is_none() {
@@ -221,6 +223,25 @@ fn parse_fields(
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;
     Ok((ids, values))
+}
+
+/// A 7-field (SE(3)) pose's quaternion `qx qy qz qw` must be normalisable: a zero (or
+/// overflowing) one would give a NaN rotation.
+fn check_quaternion(pose_fields: &[f64]) -> std::result::Result<(), String> {
+    let [.., qx, qy, qz, qw] = pose_fields else {
+        return Ok(());
+    };
+    if pose_fields.len() != 7 {
+        return Ok(());
+    }
+    let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
+    if norm.is_finite() && norm > 1e-9 {
+        Ok(())
+    } else {
+        Err(format!(
+            "quaternion ({qx}, {qy}, {qz}, {qw}) has norm {norm}, cannot be normalised"
+        ))
+    }
 }
 
 fn information_from_upper<G: PoseGroup>(upper: &[f64]) -> G::Information {
