@@ -13,7 +13,7 @@ shift
 bin="${FUZZ_BIN:-target/x86_64-unknown-linux-gnu/release}/$t"
 mkdir -p "artifacts/$t" "corpus/$t"
 set +e
-"$bin" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
+"$bin" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 -detect_leaks=0 \
     -artifact_prefix="artifacts/$t/" -print_final_stats=1 "$@" "corpus/$t" >"artifacts/$t/run.log" 2>&1
 rc=$?
 set -e

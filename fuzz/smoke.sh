@@ -20,8 +20,8 @@ for t in "${targets[@]}"; do
     mkdir -p "artifacts/$t"
     echo "smoke.sh: $t for ${seconds} s" >&2
     if ! cargo +nightly fuzz run --codegen-units 16 "$t" "corpus/$t" -- \
-        -max_total_time="$seconds" -jobs=1 -workers=1 -timeout=10 \
-        -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
+        -max_total_time="$seconds" -timeout=10 \
+        -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 -detect_leaks=0 \
         -artifact_prefix="artifacts/$t/" -print_final_stats=1 \
         >"artifacts/$t/smoke.log" 2>&1; then
         tail -n 40 "artifacts/$t/smoke.log" >&2

@@ -114,3 +114,24 @@ fn g2o_zero_quaternion_is_an_error() {
         Ok(AnyG2o::Se3(_))
     ));
 }
+
+/// fuzz target `npy`, oom-de672e20: a version-2 header declaring 1669005430 header bytes in a
+/// 144-byte file. npyz allocated the declared length (1.6 GB) before reading it; the first 16
+/// bytes of the input are enough.
+#[test]
+fn npy_header_longer_than_the_file_is_refused_before_allocating() {
+    let bytes: &[u8] = b"\x93NUMPY\x02\x00\x76\x00\x7b\x63\x64\x73\x27\x21";
+    let e = gridslam::dataset::npz::parse_npy(bytes).unwrap_err();
+    assert_eq!(
+        e,
+        "truncated npy header: 1669005430 bytes declared, 4 present"
+    );
+    let e = err_text(gridslam::dataset::clouds::parse_npy_cloud(
+        Path::new("0.npy"),
+        bytes,
+    ));
+    assert_eq!(
+        e,
+        "0.npy: truncated npy header: 1669005430 bytes declared, 4 present"
+    );
+}

@@ -36,6 +36,7 @@ pub fn read_npy_cloud(path: &Path) -> Result<Vec<Point<3>>> {
 /// [`read_npy_cloud`] on the file's bytes already in memory (`path` only names the file in
 /// errors).
 pub fn parse_npy_cloud(path: &Path, bytes: &[u8]) -> Result<Vec<Point<3>>> {
+    crate::dataset::npz::check_npy_header_len(bytes).with_path(path)?;
     let npy = npyz::NpyFile::new(&bytes[..]).with_path(path)?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 || shape[1] != 3 {

@@ -322,6 +322,7 @@ pub fn npy_bytes(array: &NpyArray) -> Vec<u8> {
 
 /// Parses one `.npy` file held in memory; `Err` holds the reason (no path).
 pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
+    check_npy_header_len(bytes)?;
     let mut rest = bytes;
     let header =
         npyz::NpyHeader::from_reader(&mut rest).map_err(|e| format!("bad npy header: {e}"))?;
@@ -360,6 +361,34 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
         fortran_order,
         data,
     })
+}
+
+/// Errors when the header length a `.npy` file declares exceeds the bytes present. npyz
+/// allocates the declared length before reading it, and versions 2 and 3 declare it as a u32:
+/// 12 bytes could make it allocate 4 GiB (found by `fuzz/`, target `npy`).
+pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
+    if !bytes.starts_with(b"\x93NUMPY") {
+        return Ok(()); // npyz reports the bad magic string
+    }
+    let len_size = match bytes.get(6) {
+        Some(1) => 2,
+        Some(2 | 3) => 4,
+        _ => return Ok(()), // npyz reports the unknown version
+    };
+    let Some(field) = bytes.get(8..8 + len_size) else {
+        return Ok(()); // npyz reports the truncation
+    };
+    let declared = field
+        .iter()
+        .rev()
+        .fold(0usize, |a, &b| (a << 8) | usize::from(b));
+    let present = bytes.len() - (8 + len_size);
+    if declared > present {
+        return Err(format!(
+            "truncated npy header: {declared} bytes declared, {present} present"
+        ));
+    }
+    Ok(())
 }
 
 fn dtype_of(ts: &npyz::TypeStr) -> std::result::Result<Dtype, String> {
