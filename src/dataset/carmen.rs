@@ -158,13 +158,13 @@ fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     if raw.starts_with(b"BZh") {
         out.reserve(raw.len() * 8);
-        bzip2::read::MultiBzDecoder::new(&raw[..])
+        bzip2::read::MultiBzDecoder::new(raw)
             .read_to_end(&mut out)
             .map_err(|e| Error::file(path, format!("corrupt or truncated bzip2 data: {e}")))?;
         Ok(out)
     } else if raw.starts_with(&[0x1f, 0x8b]) {
         out.reserve(raw.len() * 6);
-        flate2::read::MultiGzDecoder::new(&raw[..])
+        flate2::read::MultiGzDecoder::new(raw)
             .read_to_end(&mut out)
             .map_err(|e| Error::file(path, format!("corrupt or truncated gzip data: {e}")))?;
         Ok(out)
@@ -188,10 +188,10 @@ pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
 pub fn parse_log_bytes(path: &Path, raw: &[u8], repair: bool) -> Result<CarmenLog> {
     let mut parser = LogParser::new(path);
     if raw.starts_with(b"BZh") {
-        let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
+        let decoder = bzip2::read::MultiBzDecoder::new(raw);
         parse_streaming(&mut parser, decoder, "bzip2")?;
     } else if raw.starts_with(&[0x1f, 0x8b]) {
-        let decoder = flate2::read::MultiGzDecoder::new(&raw[..]);
+        let decoder = flate2::read::MultiGzDecoder::new(raw);
         parse_streaming(&mut parser, decoder, "gzip")?;
     } else {
         parser.text(&String::from_utf8_lossy(raw))?;

@@ -3,7 +3,6 @@
 
 use crate::error::{Error, Result, WithPath};
 use crate::geometry::Point;
-use std::io::Read;
 use std::path::Path;
 
 /// Reads a cloud by extension: `.npy` (metres) or `.mat` (millimetres, converted to metres).
@@ -37,7 +36,7 @@ pub fn read_npy_cloud(path: &Path) -> Result<Vec<Point<3>>> {
 /// errors).
 pub fn parse_npy_cloud(path: &Path, bytes: &[u8]) -> Result<Vec<Point<3>>> {
     crate::dataset::npz::check_npy_header_len(bytes).with_path(path)?;
-    let npy = npyz::NpyFile::new(&bytes[..]).with_path(path)?;
+    let npy = npyz::NpyFile::new(bytes).with_path(path)?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 || shape[1] != 3 {
         return Err(Error::file(
@@ -70,12 +69,11 @@ pub fn read_mat_cloud(path: &Path, variable: &str, scale: f64) -> Result<Vec<Poi
 /// [`read_mat_cloud`] from any reader (`path` only names the file in errors).
 pub fn parse_mat_cloud(
     path: &Path,
-    reader: impl std::io::Read,
+    mut reader: impl std::io::Read,
     variable: &str,
     scale: f64,
 ) -> Result<Vec<Point<3>>> {
     let mut bytes = Vec::new();
-    let mut reader = reader;
     reader.read_to_end(&mut bytes).with_path(path)?;
     let array = crate::dataset::mat::find_matrix(&bytes, variable)
         .map_err(|e| Error::file(path, format!("not a readable MAT-file: {e}")))?
