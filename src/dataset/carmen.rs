@@ -158,13 +158,13 @@ fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     if raw.starts_with(b"BZh") {
         out.reserve(raw.len() * 8);
-        bzip2::read::MultiBzDecoder::new(raw)
+        bzip2::read::MultiBzDecoder::new(&raw[..])
             .read_to_end(&mut out)
             .map_err(|e| Error::file(path, format!("corrupt or truncated bzip2 data: {e}")))?;
         Ok(out)
     } else if raw.starts_with(&[0x1f, 0x8b]) {
         out.reserve(raw.len() * 6);
-        flate2::read::MultiGzDecoder::new(raw)
+        flate2::read::MultiGzDecoder::new(&raw[..])
             .read_to_end(&mut out)
             .map_err(|e| Error::file(path, format!("corrupt or truncated gzip data: {e}")))?;
         Ok(out)
