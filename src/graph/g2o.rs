@@ -30,19 +30,24 @@ pub enum AnyG2o {
 /// Reads a file whose dimension is told by its first vertex or edge tag.
 pub fn read_g2o_any(path: &Path) -> Result<AnyG2o> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+    parse_g2o_any(path, &text)
+}
+
+/// [`read_g2o_any`] on text already in memory (`path` only names the file in errors).
+pub fn parse_g2o_any(path: &Path, text: &str) -> Result<AnyG2o> {
     for line in text.lines() {
         match line.split_whitespace().next() {
             Some("VERTEX_SE2" | "EDGE_SE2") => {
-                return parse_g2o::<Se2>(path, &text).map(AnyG2o::Se2);
+                return parse_g2o::<Se2>(path, text).map(AnyG2o::Se2);
             }
             Some("VERTEX_SE3:QUAT" | "EDGE_SE3:QUAT") => {
-                return parse_g2o::<Se3>(path, &text).map(AnyG2o::Se3);
+                return parse_g2o::<Se3>(path, text).map(AnyG2o::Se3);
             }
             _ => {}
         }
     }
     // No known tag before the end: let the parser report the first unknown one (or emptiness).
-    parse_g2o::<Se2>(path, &text).map(AnyG2o::Se2)
+    parse_g2o::<Se2>(path, text).map(AnyG2o::Se2)
 }
 
 /// Reads a g2o file of group G.
@@ -76,6 +81,7 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
         let rest: Vec<&str> = tokens.collect();
         if tag == G::VERTEX_TAG {
             let (id, fields) = parse_fields(&rest, 1, G::POSE_FIELDS)
+                .and_then(|(id, f)| check_quaternion(&f).map(|()| (id, f)))
                 .map_err(|m| bad(line_no, format!("{tag}: {m}")))?;
             if vertices
                 .insert(id[0], (line_no, G::pose_from_fields(&fields)))
@@ -88,6 +94,7 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
             }
         } else if tag == G::EDGE_TAG {
             let (ids, fields) = parse_fields(&rest, 2, G::POSE_FIELDS + info_fields)
+                .and_then(|(ids, f)| check_quaternion(&f[..G::POSE_FIELDS]).map(|()| (ids, f)))
                 .map_err(|m| bad(line_no, format!("{tag}: {m}")))?;
             let information = information_from_upper::<G>(&fields[G::POSE_FIELDS..]);
             if G::information_sqrt(&information).is_none() {
@@ -216,6 +223,25 @@ fn parse_fields(
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;
     Ok((ids, values))
+}
+
+/// A 7-field (SE(3)) pose's quaternion `qx qy qz qw` must be normalisable: a zero (or
+/// overflowing) one would give a NaN rotation.
+fn check_quaternion(pose_fields: &[f64]) -> std::result::Result<(), String> {
+    let [.., qx, qy, qz, qw] = pose_fields else {
+        return Ok(());
+    };
+    if pose_fields.len() != 7 {
+        return Ok(());
+    }
+    let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
+    if norm.is_finite() && norm > 1e-9 {
+        Ok(())
+    } else {
+        Err(format!(
+            "quaternion ({qx}, {qy}, {qz}, {qw}) has norm {norm}, cannot be normalised"
+        ))
+    }
 }
 
 fn information_from_upper<G: PoseGroup>(upper: &[f64]) -> G::Information {
