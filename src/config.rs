@@ -8,6 +8,7 @@ use crate::loop_closing::LoopClosureConfig;
 use crate::maps::MappingConfig;
 use crate::matching::{IcpParams, ScanToMapParams};
 use crate::pipeline::kitti::KittiConfig;
+use crate::validate::{ConfigError, Validate};
 use documented::DocumentedFields;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -40,15 +41,38 @@ impl Config {
         Self::from_toml_str(&text).map_err(|e| Error::file(path, e))
     }
 
-    /// [`Config::load`] of the text of a file.
+    /// [`Config::load`] of the text of a file: the merged configuration, every value
+    /// range-checked. Errors are one line: a syntax or type error names the line and key, an
+    /// unknown key its section and the closest valid key, a bad value its section, key, value
+    /// and allowed range.
     pub fn from_toml_str(text: &str) -> std::result::Result<Self, String> {
-        let overrides: toml::Table = toml::from_str(text).map_err(|e| e.message().to_string())?;
+        let overrides: toml::Table = toml::from_str(text).map_err(|e| located(text, &e))?;
+        check_keys(text, &overrides, "")?;
         let mut merged = toml::Table::try_from(Self::default())
             .map_err(|e| format!("the default configuration: {e}"))?;
         merge_tables(&mut merged, overrides);
-        toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())
+        let config: Self = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
+            // The merged table has no positions: the text alone (over the 2D defaults) names
+            // the same type error with its line.
+            match toml::from_str::<Self>(text) {
+                Err(located_error) => located(text, &located_error),
+                Ok(_) => e.message().to_string(),
+            }
+        })?;
+        config.validate().map_err(|e| e.to_string())?;
+        Ok(config)
+    }
+
+    /// Checks every value of every section (see [`crate::validate`]).
+    pub fn validate(&self) -> std::result::Result<(), ConfigError> {
+        self.dataset.check("dataset")?;
+        self.odometry.check("odometry")?;
+        self.matching.check("matching")?;
+        self.prediction.check("prediction")?;
+        self.loop_closure.check("loop_closure")?;
+        self.mapping.check("mapping")?;
+        self.texture.check("texture")?;
+        self.kitti.check("kitti")
     }
 
     /// The configuration as TOML with each field's documentation as a comment.
@@ -85,6 +109,145 @@ fn loop_closure_sections(out: &mut String, name: &str, config: &LoopClosureConfi
     section(out, &format!("{name}.gate"), &config.gate);
     section(out, &format!("{name}.edges"), &config.edges);
     section(out, &format!("{name}.optimizer"), &config.optimizer);
+}
+
+/// The top-level sections.
+const SECTIONS: &[&str] = &[
+    "dataset",
+    "odometry",
+    "matching",
+    "prediction",
+    "loop_closure",
+    "mapping",
+    "texture",
+    "kitti",
+];
+
+/// The keys of the section at `path` (dotted, "" = top level); `None` for a path that is not
+/// a section.
+fn fields_of(path: &str) -> Option<&'static [&'static str]> {
+    use crate::loop_closing::config as lc;
+    let loop_sub = path
+        .strip_prefix("kitti.")
+        .unwrap_or(path)
+        .strip_prefix("loop_closure");
+    if let Some(sub) = loop_sub {
+        return match sub {
+            "" => Some(LoopClosureConfig::FIELD_NAMES),
+            ".keyframes" => Some(lc::KeyframeConfig::FIELD_NAMES),
+            ".candidates" => Some(lc::CandidateConfig::FIELD_NAMES),
+            ".verification" => Some(lc::VerificationConfig::FIELD_NAMES),
+            ".gate" => Some(lc::GateConfig::FIELD_NAMES),
+            ".edges" => Some(lc::EdgeConfig::FIELD_NAMES),
+            ".optimizer" => Some(crate::graph::OptimizerConfig::FIELD_NAMES),
+            _ => None,
+        };
+    }
+    Some(match path {
+        "" => SECTIONS,
+        "dataset" => crate::dataset::DatasetConfig::FIELD_NAMES,
+        "odometry" => crate::odometry::OdometryConfig::FIELD_NAMES,
+        "matching" | "kitti.registration" => ScanToMapParams::FIELD_NAMES,
+        "matching.icp" | "kitti.registration.icp" => IcpParams::FIELD_NAMES,
+        "prediction" => crate::matching::motion::PredictionConfig::FIELD_NAMES,
+        "mapping" => MappingConfig::FIELD_NAMES,
+        "texture" => crate::maps::texture::TextureConfig::FIELD_NAMES,
+        "texture.calibration" => crate::maps::texture::KinectCalibration::FIELD_NAMES,
+        "kitti" => KittiConfig::FIELD_NAMES,
+        "kitti.bev" => crate::maps::bev::BevParams::FIELD_NAMES,
+        _ => return None,
+    })
+}
+
+/// Refuses a key that no section at its place has, naming the section, the key's line and
+/// the closest valid key (serde's own message lists every field and no section).
+fn check_keys(text: &str, table: &toml::Table, path: &str) -> std::result::Result<(), String> {
+    // A table where a value belongs is a type error, reported by deserialisation.
+    let Some(known) = fields_of(path) else {
+        return Ok(());
+    };
+    for (key, value) in table {
+        if !known.contains(&key.as_str()) {
+            let place = match path {
+                "" => "top level".to_string(),
+                p => format!("[{p}]"),
+            };
+            let line = key_line(text, key).map_or(String::new(), |n| format!("line {n}: "));
+            return Err(format!(
+                "{line}unknown key {key:?} in {place} (did you mean {:?}?)",
+                closest(key, known)
+            ));
+        }
+        if let toml::Value::Table(sub) = value {
+            let sub_path = match path {
+                "" => key.clone(),
+                p => format!("{p}.{key}"),
+            };
+            check_keys(text, sub, &sub_path)?;
+        }
+    }
+    Ok(())
+}
+
+/// The first line (1-based) that sets `key` or opens a table ending in it.
+fn key_line(text: &str, key: &str) -> Option<usize> {
+    text.lines().position(|line| {
+        let line = line.trim().trim_start_matches('[').trim_end_matches(']');
+        let name = line.split('=').next().unwrap_or("").trim();
+        name == key || name.ends_with(&format!(".{key}"))
+    })
+    .map(|i| i + 1)
+}
+
+/// The candidate nearest to `key` by edit distance (ties: the first).
+fn closest<'a>(key: &str, candidates: &[&'a str]) -> &'a str {
+    candidates
+        .iter()
+        .min_by_key(|c| edit_distance(key, c))
+        .copied()
+        .unwrap_or("")
+}
+
+/// Levenshtein distance over characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut previous: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut current = vec![i + 1];
+        for (j, cb) in b.iter().enumerate() {
+            let substitute = previous[j] + usize::from(ca != *cb);
+            current.push(substitute.min(previous[j + 1] + 1).min(current[j] + 1));
+        }
+        previous = current;
+    }
+    previous[b.len()]
+}
+
+/// A TOML error as one line: `line N ([section] key): message`.
+fn located(text: &str, e: &toml::de::Error) -> String {
+    let Some(span) = e.span() else {
+        return e.message().to_string();
+    };
+    let start = span.start.min(text.len());
+    let line_no = text[..start].matches('\n').count() + 1;
+    let line = text.lines().nth(line_no - 1).unwrap_or("");
+    let section = text
+        .lines()
+        .take(line_no)
+        .filter_map(|l| l.trim().strip_prefix('['))
+        .filter_map(|l| l.split(']').next())
+        .last()
+        .map(|s| s.trim_matches('[').trim().to_string());
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    let place = match (section, key) {
+        (Some(s), Some(k)) => format!(" ([{s}] {k})"),
+        (None, Some(k)) => format!(" ({k})"),
+        _ => String::new(),
+    };
+    format!("line {line_no}{place}: {}", e.message())
 }
 
 /// Recursively replaces the values of `base` with those of `overrides`.
@@ -148,8 +311,58 @@ mod tests {
     }
 
     #[test]
-    fn unknown_keys_are_rejected() {
-        assert!(Config::from_toml_str("[mapping]\nresolutoin_m = 0.1\n").is_err());
+    fn unknown_keys_name_the_section_and_the_closest_key() {
+        let e = Config::from_toml_str("[mapping]\nresolutoin_m = 0.1\n").unwrap_err();
+        assert_eq!(
+            e,
+            "line 2: unknown key \"resolutoin_m\" in [mapping] (did you mean \"resolution_m\"?)"
+        );
+        let e = Config::from_toml_str("[kitti.loop_closure.gate]\nmax_corection_m = 1\n")
+            .unwrap_err();
+        assert!(e.contains("[kitti.loop_closure.gate]") && e.contains("\"max_correction_m\""));
+        let e = Config::from_toml_str("[maping]\n").unwrap_err();
+        assert!(e.contains("top level") && e.contains("\"mapping\""), "{e}");
+    }
+
+    #[test]
+    fn type_and_syntax_errors_name_the_line_and_key() {
+        let e = Config::from_toml_str("[loop_closure]\n\nenabled = \"yes\"\n").unwrap_err();
+        assert!(e.starts_with("line 3 ([loop_closure] enabled): invalid type"), "{e}");
+        let e = Config::from_toml_str("[mapping]\nresolution_m = = 0.1\n").unwrap_err();
+        assert!(e.starts_with("line 2"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+
+    #[test]
+    fn values_are_range_checked_when_loaded() {
+        for (text, needle) in [
+            ("[matching]\nmap_voxel_m = 0\n", "[matching] map_voxel_m = 0: must be"),
+            ("[matching]\nmap_voxel_m = -1\n", "[matching] map_voxel_m = -1: must be"),
+            ("[matching]\nscan_voxel_m = 0\n", "[matching] scan_voxel_m = 0: must be"),
+            ("[matching]\nscan_voxel_m = nan\n", "[matching] scan_voxel_m = NaN: must be"),
+            ("[texture]\nframe_stride = 0\n", "[texture] frame_stride = 0: must be"),
+        ] {
+            let e = Config::from_toml_str(text).unwrap_err();
+            assert!(e.starts_with(needle), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_defaults_are_valid() {
+        assert_eq!(Config::default().validate(), Ok(()));
+        assert_eq!(Config::from_toml_str(""), Ok(Config::default()));
+    }
+
+    #[test]
+    fn every_printed_section_has_its_keys_known() {
+        let text = Config::default().documented_toml();
+        for line in text.lines().filter(|l| l.starts_with('[')) {
+            let path = line.trim_matches(|c| c == '[' || c == ']');
+            assert!(fields_of(path).is_some(), "{path}");
+        }
+        let top = toml::Table::try_from(Config::default()).unwrap();
+        assert_eq!(top.len(), SECTIONS.len());
+        assert!(top.keys().all(|k| SECTIONS.contains(&k.as_str())));
     }
 
     #[test]

@@ -19,5 +19,6 @@ pub mod odometry;
 pub mod outputs;
 pub mod pipeline;
 pub mod sim;
+pub mod validate;
 
 pub use error::{Error, Result};

@@ -121,6 +121,40 @@ pub struct WheelImuTrajectory {
     pub gyro_bias: GyroBias,
 }
 
+/// Bridges implausible odometry steps: a step longer than `max_speed_m_per_s` times the time
+/// between the scans (at least 1 s, so stamp jitter never counts) is a corrupt pose, not
+/// motion, so it is replaced by standing still and the poses after it keep their own steps.
+/// Returns the poses and the number of steps bridged; without a jump the poses are returned
+/// untouched (bit for bit).
+pub fn bridge_jumps(
+    poses: Vec<Rigid2>,
+    times_s: &[f64],
+    max_speed_m_per_s: f64,
+) -> (Vec<Rigid2>, usize) {
+    // `!(a <= b)` also catches a NaN step.
+    let is_jump = |i: usize, step: &Rigid2| {
+        let dt_s = (times_s[i] - times_s[i - 1]).max(1.0);
+        !(step.translation.norm() <= max_speed_m_per_s * dt_s)
+    };
+    let first_jump = (1..poses.len()).find(|&i| is_jump(i, &poses[i - 1].between(&poses[i])));
+    let Some(first_jump) = first_jump else {
+        return (poses, 0);
+    };
+    let mut bridged = poses[..first_jump].to_vec();
+    let mut jumps = 0;
+    for i in first_jump..poses.len() {
+        let step = poses[i - 1].between(&poses[i]);
+        let previous = bridged[i - 1];
+        if is_jump(i, &step) {
+            jumps += 1;
+            bridged.push(previous);
+        } else {
+            bridged.push(previous.compose(&step));
+        }
+    }
+    (bridged, jumps)
+}
+
 /// `T_world_robot` at every scan time (world = robot at the first scan).
 pub fn poses_at(
     source: &OdometrySource,
@@ -550,5 +584,20 @@ mod tests {
         assert_eq!(interpolate_pose(&times, &poses, 3.0), poses[1]);
         let mid = interpolate_pose(&times, &poses, 1.5);
         assert!((mid.x() - 1.0).abs() < 1e-12 && (mid.yaw() - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn one_corrupt_pose_is_bridged() {
+        let times: Vec<f64> = (0..5).map(|k| k as f64 * 0.1).collect();
+        let walk = |k: usize| Rigid2::from_xy_yaw(0.1 * k as f64, 0.0, 0.0);
+        let mut poses: Vec<Rigid2> = (0..5).map(walk).collect();
+        let (same, jumps) = bridge_jumps(poses.clone(), &times, 10.0);
+        assert_eq!((same, jumps), (poses.clone(), 0));
+        poses[2] = Rigid2::from_xy_yaw(1e9, 0.0, 0.0);
+        let (bridged, jumps) = bridge_jumps(poses, &times, 10.0);
+        // The steps into and out of the corrupt pose are both ignored.
+        assert_eq!(jumps, 2);
+        assert_eq!(bridged[2], bridged[1]);
+        assert!((bridged[4].x() - 0.2).abs() < 1e-12, "{}", bridged[4].x());
     }
 }

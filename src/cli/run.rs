@@ -43,6 +43,33 @@ pub struct RunArgs {
     pub rerun: Option<PathBuf>,
 }
 
+/// Refuses an ECE 276A dataset's own `data/` folder: every path below it is relative to the
+/// dataset folder (`data/Encoders{N}.npz`, `dataRGBD/`), so the parent is what to point at.
+fn check_dataset_level(format: DatasetFormat, input: &std::path::Path) -> Result<()> {
+    let has_encoders = std::fs::read_dir(input).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("Encoders") && name.ends_with(".npz")
+        })
+    });
+    if format != DatasetFormat::Ece276a || input.join("data").is_dir() || !has_encoders {
+        return Ok(());
+    }
+    let parent = input
+        .canonicalize()
+        .ok()
+        .and_then(|p| p.parent().map(|p| p.display().to_string()))
+        .unwrap_or_else(|| "..".into());
+    Err(Error::file(
+        input,
+        format!(
+            "this is the data/ folder of an ECE 276A dataset, not the dataset: point `run` at \
+             its parent folder ({parent})"
+        ),
+    ))
+}
+
 /// Runs the `run` subcommand.
 pub fn run(args: &RunArgs) -> Result<()> {
     super::check_rerun_flag(args.rerun.as_deref())?;
@@ -53,6 +80,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         Some(FormatArg::Carmen) => DatasetFormat::Carmen,
         None => dataset::detect_format(&args.input)?,
     };
+    check_dataset_level(format, &args.input)?;
     let out = OutputDir::create(&args.out, &[&args.input])?;
     // Finished runs kept for the recording (only with --rerun).
     let mut recorded: Vec<SlamRun> = Vec::new();

@@ -200,6 +200,11 @@ pub struct DatasetConfig {
     pub carmen_odometry: CarmenOdometry,
     /// ECE 276A LiDAR offset ahead of the robot centre, m (0.13323 from the robot drawing).
     pub ece276a_lidar_forward_m: f64,
+    /// Odometry steps longer than this speed times the time between the scans (at least 1 s,
+    /// so time-stamp jitter never counts) are corrupt poses, not motion: the step is ignored
+    /// (the robot is taken to stand still) and counted as `odometry_jumps` in `report.json`.
+    /// The longest step in Intel, ACES and MIT CSAIL is 0.95 m.
+    pub max_speed_m_per_s: f64,
 }
 
 impl Default for DatasetConfig {
@@ -211,6 +216,7 @@ impl Default for DatasetConfig {
             carmen_scan_source: CarmenScanSource::Auto,
             carmen_odometry: CarmenOdometry::Laser,
             ece276a_lidar_forward_m: ECE276A_LIDAR_FORWARD_M,
+            max_speed_m_per_s: 10.0,
         }
     }
 }
@@ -260,6 +266,13 @@ pub fn detect_format(path: &Path) -> Result<DatasetFormat> {
         if ece276a_root(path).is_some() {
             return Ok(DatasetFormat::Ece276a);
         }
+        if is_kitti_sequence(path) {
+            return Err(Error::file(
+                path,
+                "a KITTI sequence (velodyne/ folder): `gridslam run` reads 2D datasets; use \
+                 `gridslam kitti` for it",
+            ));
+        }
         return Err(Error::file(
             path,
             "not a dataset: this folder has no data/Encoders{N}.npz (ECE 276A layout)",
@@ -268,11 +281,41 @@ pub fn detect_format(path: &Path) -> Result<DatasetFormat> {
     if is_carmen_name(path) {
         return Ok(DatasetFormat::Carmen);
     }
+    if looks_like_carmen(path) {
+        return Err(Error::file(
+            path,
+            "not a dataset by its name (CARMEN logs are *.clf or *.log), but its lines are \
+             CARMEN messages: pass --format carmen",
+        ));
+    }
     Err(Error::file(
         path,
         "not a dataset: expected a folder with data/Encoders{N}.npz (ECE 276A) or a CARMEN \
          log named *.clf or *.log (optionally .bz2 or .gz)",
     ))
+}
+
+/// Is `dir` a KITTI odometry sequence (a `velodyne` folder of scans)?
+fn is_kitti_sequence(dir: &Path) -> bool {
+    dir.join("velodyne").is_dir()
+}
+
+/// Do the first lines of the (plain-text) file at `path` carry CARMEN message tags? Reads at
+/// most 64 KiB: enough for a log's PARAM header, never a whole large file.
+fn looks_like_carmen(path: &Path) -> bool {
+    use std::io::Read;
+    const TAGS: &[&str] = &["FLASER", "RLASER", "ROBOTLASER1", "ODOM", "PARAM", "SYNC"];
+    let mut head = Vec::new();
+    let read = std::fs::File::open(path).and_then(|f| f.take(64 * 1024).read_to_end(&mut head));
+    if read.is_err() {
+        return false;
+    }
+    let text = String::from_utf8_lossy(&head);
+    let mut tagged = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| l.split_whitespace().next().unwrap_or(""));
+    tagged.next().is_some_and(|tag| TAGS.contains(&tag))
 }
 
 /// Loads any supported dataset. `index` picks the ECE 276A dataset number; without it the

@@ -23,7 +23,7 @@
 
 use crate::error::Result;
 use crate::maps::occupancy::{CellState, OccupancyGrid};
-use crate::outputs::mapfiles::read_occupancy_png;
+use crate::outputs::mapfiles::{read_occupancy_pgm, read_occupancy_png};
 use std::path::Path;
 
 /// How many coarse-level offsets are refined to full resolution.
@@ -44,6 +44,26 @@ impl CellMap {
     /// Reads an occupancy PNG ([`read_occupancy_png`] colour convention).
     pub fn read_png(path: &Path) -> Result<Self> {
         let (width, height, cells) = read_occupancy_png(path)?;
+        Ok(Self {
+            width,
+            height,
+            cells,
+        })
+    }
+
+    /// Reads a map file by its extension: an occupancy PNG, a map_server PGM, or the YAML of
+    /// a map_server pair (its `image:` PGM or PNG, relative to the YAML's folder).
+    pub fn read(path: &Path) -> Result<Self> {
+        let extension = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        let (width, height, cells) = match extension.as_str() {
+            "pgm" => read_occupancy_pgm(path)?,
+            "yaml" | "yml" => return Self::read(&yaml_image(path)?),
+            _ => read_occupancy_png(path)?,
+        };
         Ok(Self {
             width,
             height,
@@ -73,6 +93,18 @@ impl CellMap {
     }
 }
 
+/// The image a map_server YAML names (`image: FILE`, relative to the YAML's folder).
+fn yaml_image(yaml: &Path) -> Result<std::path::PathBuf> {
+    let text = std::fs::read_to_string(yaml).map_err(|e| crate::Error::file(yaml, e))?;
+    let image = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("image:"))
+        .map(|v| v.trim().trim_matches(|c| c == '"' || c == '\''))
+        .filter(|v| !v.is_empty())
+        .ok_or_else(|| crate::Error::file(yaml, "no `image:` line (not a map_server YAML)"))?;
+    Ok(yaml.parent().unwrap_or(Path::new("")).join(image))
+}
+
 /// JSON keys: `iou_occupied`, `iou_free`, `iou_occupied_tol1` (see the module docs).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MapReport {
@@ -99,11 +131,12 @@ pub fn evaluate(gt: &CellMap, est: &CellMap) -> MapReport {
     iou_at(gt, est, offset)
 }
 
-/// Reads two occupancy PNGs and [`evaluate`]s them.
+/// Reads two occupancy maps (PNG, PGM or map_server YAML, see [`CellMap::read`]) and
+/// [`evaluate`]s them.
 pub fn evaluate_files(gt_png: &Path, est_png: &Path) -> Result<MapReport> {
     Ok(evaluate(
-        &CellMap::read_png(gt_png)?,
-        &CellMap::read_png(est_png)?,
+        &CellMap::read(gt_png)?,
+        &CellMap::read(est_png)?,
     ))
 }
 

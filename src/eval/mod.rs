@@ -65,7 +65,7 @@ pub enum EvalCommand {
     Relations(RelationsArgs),
     /// ATE RMSE (after rigid alignment) and RPE (consecutive pairs) against a ground truth.
     Ate(AteArgs),
-    /// IoU of occupied and of free cells between a ground-truth and an estimated map PNG
+    /// IoU of occupied and of free cells between a ground-truth and an estimated map (PNG or PGM/YAML)
     /// (same cell size assumed; aligned by the integer cell offset of best occupied overlap).
     Map(MapArgs),
     /// The official KITTI odometry metric (t_rel %, r_rel deg/100 m) plus per-frame errors.
@@ -107,9 +107,11 @@ pub struct AteArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct MapArgs {
-    /// Ground-truth occupancy PNG (black occupied, white free, grey unknown).
+    /// Ground-truth occupancy map: PNG (black occupied, white free, grey unknown), or PGM/YAML.
     pub ground_truth: PathBuf,
-    /// Estimated map PNG (e.g. a run's map.png).
+    /// Estimated map: an occupancy PNG, or a run's map_server pair (`map_icp.pgm` or its
+    /// `map_icp.yaml`). The PGM carries no trajectory drawing; on a `map_*.png` the drawn
+    /// trajectory covers cells, which then count as unknown.
     pub map: PathBuf,
     /// Print one JSON object instead of a table.
     #[arg(long)]

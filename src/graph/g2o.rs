@@ -41,7 +41,24 @@ pub fn read_g2o_any(path: &Path) -> Result<AnyG2o> {
             _ => {}
         }
     }
-    // No known tag before the end: let the parser report the first unknown one (or emptiness).
+    // No vertex or edge at all: a file of other lines is not a pose graph (saying which
+    // tags a 2D graph knows would hide that 3D ones are read too); an empty one is reported
+    // by the parser.
+    let first_line = text.lines().enumerate().find(|(_, l)| {
+        let t = l.trim();
+        !t.is_empty() && !t.starts_with('#')
+    });
+    if let Some((k, line)) = first_line {
+        let tag = line.split_whitespace().next().unwrap_or("");
+        return Err(Error::file(
+            path,
+            format!(
+                "not a g2o pose graph: no VERTEX_SE2, EDGE_SE2, VERTEX_SE3:QUAT or \
+                 EDGE_SE3:QUAT line (line {}: tag {tag:?})",
+                k + 1
+            ),
+        ));
+    }
     parse_g2o::<Se2>(path, &text).map(AnyG2o::Se2)
 }
 
@@ -126,7 +143,8 @@ pub fn parse_g2o<G: PoseGroup>(path: &Path, text: &str) -> Result<G2oGraph<G>> {
             return Err(bad(
                 line_no,
                 format!(
-                    "unknown tag {tag:?} (this reader knows {}, {}, FIX)",
+                    "unknown tag {tag:?} (a {} pose graph has {}, {} and FIX lines)",
+                    if G::DOF == 3 { "2D" } else { "3D" },
                     G::VERTEX_TAG,
                     G::EDGE_TAG
                 ),

@@ -95,6 +95,11 @@ pub struct MappingConfig {
     /// every cell. (Demo: 0.1 → 0.5 raised the occupied IoU by 0.03–0.04 at three ICP
     /// settings.)
     pub spill_min_hit_fraction: f64,
+    /// Largest grid (cells) a map may grow to, and the scan matcher's dense grid too: 2^27
+    /// cells = 1 GiB of map (log-odds and hit count, 8 bytes a cell), 580 m × 580 m at 5 cm.
+    /// A scan that would need more is refused with its index and pose (a corrupt pose or
+    /// range would otherwise ask for terabytes).
+    pub max_map_cells: usize,
 }
 
 impl Default for MappingConfig {
@@ -110,6 +115,7 @@ impl Default for MappingConfig {
             min_rotation_rad: 0.05,
             growth_margin_m: 5.0,
             spill_min_hit_fraction: 0.5,
+            max_map_cells: 1 << 27,
         }
     }
 }
@@ -138,15 +144,24 @@ impl OccupancyGrid {
 
     /// Grows the grid (keeping every cell's value) so the box [min, max] (m) fits with
     /// `margin_m` to spare. Growth snaps to whole cells so existing cells keep their position.
-    pub fn ensure_contains(&mut self, min: [f64; 2], max: [f64; 2], margin_m: f64) {
+    /// A grid that would exceed `max_cells` (or a box that is not finite) is refused, the grid
+    /// left as it was.
+    pub fn ensure_contains(
+        &mut self,
+        min: [f64; 2],
+        max: [f64; 2],
+        margin_m: f64,
+        max_cells: usize,
+    ) -> Result<(), MapTooLarge> {
         let res = self.resolution_m;
         if self.width > 0 {
             let (c0, r0) = self.cell_index(min[0], min[1]);
             let (c1, r1) = self.cell_index(max[0], max[1]);
             if c0 >= 0 && r0 >= 0 && (c1 as usize) < self.width && (r1 as usize) < self.height {
-                return;
+                return Ok(());
             }
         }
+        self.check_growth(min, max, margin_m, max_cells)?;
         let margin_cells = (margin_m / res).ceil() as i64;
         let (new_origin, new_w, new_h, shift_c, shift_r) = if self.width == 0 {
             let ox = (min[0] / res).floor() as i64 - margin_cells;
@@ -201,6 +216,40 @@ impl OccupancyGrid {
         self.height = new_h;
         self.log_odds = log_odds;
         self.hits = hits;
+        Ok(())
+    }
+
+    /// Refuses a growth to hold [min, max] (m) plus `margin_m` when the grown grid would
+    /// have more than `max_cells` cells. Computed in floating point before any integer cell
+    /// arithmetic, which a corrupt coordinate (1e9 m, 1e300 m, NaN) would overflow; one cell
+    /// per side more than the growth itself, so the bound never refuses a grid that fits.
+    fn check_growth(
+        &self,
+        min: [f64; 2],
+        max: [f64; 2],
+        margin_m: f64,
+        max_cells: usize,
+    ) -> Result<(), MapTooLarge> {
+        let res = self.resolution_m;
+        let mut lo = [min[0] - margin_m, min[1] - margin_m];
+        let mut hi = [max[0] + margin_m, max[1] + margin_m];
+        if self.width > 0 {
+            for (axis, cells) in [self.width, self.height].into_iter().enumerate() {
+                lo[axis] = lo[axis].min(self.origin_m[axis]);
+                hi[axis] = hi[axis].max(self.origin_m[axis] + cells as f64 * res);
+            }
+        }
+        let size_m = [hi[0] - lo[0], hi[1] - lo[1]];
+        let cells = (size_m[0] / res + 3.0) * (size_m[1] / res + 3.0);
+        if cells <= max_cells as f64 {
+            return Ok(());
+        }
+        Err(MapTooLarge {
+            cells,
+            size_m,
+            resolution_m: res,
+            max_cells,
+        })
     }
 
     /// Integrates one scan: a Bresenham ray from `sensor_world` to each endpoint, free evidence
@@ -210,9 +259,9 @@ impl OccupancyGrid {
         sensor_world: [f64; 2],
         endpoints_world: &[[f64; 2]],
         config: &MappingConfig,
-    ) {
+    ) -> Result<(), MapTooLarge> {
         if endpoints_world.is_empty() {
-            return;
+            return Ok(());
         }
         let mut min = sensor_world;
         let mut max = sensor_world;
@@ -220,7 +269,7 @@ impl OccupancyGrid {
             min = [min[0].min(p[0]), min[1].min(p[1])];
             max = [max[0].max(p[0]), max[1].max(p[1])];
         }
-        self.ensure_contains(min, max, config.growth_margin_m);
+        self.ensure_contains(min, max, config.growth_margin_m, config.max_map_cells)?;
         let (sc, sr) = self.cell_index(sensor_world[0], sensor_world[1]);
         let width = self.width;
         let (hit, miss) = (config.log_odds_hit as f32, config.log_odds_miss as f32);
@@ -235,6 +284,7 @@ impl OccupancyGrid {
             });
             self.hits[er as usize * width + ec as usize] += 1;
         }
+        Ok(())
     }
 
     /// Turns occupied cells back to unknown whose endpoint count is below `min_fraction` of
@@ -298,18 +348,19 @@ impl<'c> MapBuilder<'c> {
 
     /// Integrates one scan (valid endpoints in the robot frame) taken at `t_world_robot`,
     /// unless the robot has not moved enough since the last integrated scan. Returns whether
-    /// the scan was integrated.
+    /// the scan was integrated; a scan that would grow the map beyond
+    /// `mapping.max_map_cells` is refused.
     pub fn add_scan(
         &mut self,
         scan_robot: &[crate::geometry::Point<2>],
         t_world_robot: &crate::geometry::Rigid2,
-    ) -> bool {
+    ) -> Result<bool, MapTooLarge> {
         if let Some(prev) = self.last {
             let moved = prev.between(t_world_robot);
             if moved.translation.norm() < self.config.min_translation_m
                 && moved.rotation_angle() < self.config.min_rotation_rad
             {
-                return false;
+                return Ok(false);
             }
         }
         self.endpoints_world.clear();
@@ -319,9 +370,9 @@ impl<'c> MapBuilder<'c> {
         }));
         let s = t_world_robot.transform_point(&self.sensor_robot);
         self.grid
-            .integrate_scan([s.x, s.y], &self.endpoints_world, self.config);
+            .integrate_scan([s.x, s.y], &self.endpoints_world, self.config)?;
         self.last = Some(*t_world_robot);
-        true
+        Ok(true)
     }
 
     /// The map so far (before [`OccupancyGrid::suppress_spill`], which needs the final
@@ -354,12 +405,38 @@ pub fn build_map(
     t_world_robot: &[crate::geometry::Rigid2],
     sensor_robot: crate::geometry::Point<2>,
     config: &MappingConfig,
-) -> OccupancyGrid {
+) -> crate::Result<OccupancyGrid> {
     let mut builder = MapBuilder::new(sensor_robot, config);
-    for (scan, pose) in scans_robot.iter().zip(t_world_robot) {
-        builder.add_scan(scan, pose);
+    for (i, (scan, pose)) in scans_robot.iter().zip(t_world_robot).enumerate() {
+        builder
+            .add_scan(scan, pose)
+            .map_err(|e| e.at_scan(i, pose))?;
     }
-    builder.into_grid()
+    Ok(builder.into_grid())
+}
+
+/// A grid growth refused by `mapping.max_map_cells`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapTooLarge {
+    /// Cells the grown grid would have.
+    pub cells: f64,
+    /// Its size (m).
+    pub size_m: [f64; 2],
+    pub resolution_m: f64,
+    pub max_cells: usize,
+}
+
+impl MapTooLarge {
+    /// The one-line error naming the scan (index in the input) and its pose.
+    pub fn at_scan(&self, scan: usize, pose: &crate::geometry::Rigid2) -> crate::Error {
+        let [x, y, yaw] = pose.to_xy_yaw();
+        crate::Error::msg(format!(
+            "scan {scan} at pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: the map would need \
+             {:.3e} cells ({:.3e} m × {:.3e} m at {} m), more than mapping.max_map_cells = {} \
+             (check that scan's pose and ranges, or raise the limit)",
+            self.cells, self.size_m[0], self.size_m[1], self.resolution_m, self.max_cells
+        ))
+    }
 }
 
 #[cfg(test)]
@@ -374,7 +451,8 @@ mod tests {
         let scan: Vec<Point<2>> = (0..=40)
             .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
             .collect();
-        let grid = build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config);
+        let grid =
+            build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config).unwrap();
         let (c, r) = grid.cell_of(2.01, 0.01).unwrap();
         assert_eq!(grid.state(c, r), CellState::Occupied);
         let (c, r) = grid.cell_of(1.0, 0.01).unwrap();
@@ -394,7 +472,7 @@ mod tests {
         for k in 0..200 {
             let x = if k % 100 == 7 { 2.075 } else { 2.025 };
             let endpoints: Vec<[f64; 2]> = (0..20).map(|i| [x, -0.5 + i as f64 * 0.05]).collect();
-            grid.integrate_scan([0.0, 0.0], &endpoints, &config);
+            grid.integrate_scan([0.0, 0.0], &endpoints, &config).unwrap();
         }
         let behind = grid.cell_of(2.075, 0.01).unwrap();
         assert_eq!(grid.state(behind.0, behind.1), CellState::Occupied);
@@ -415,10 +493,10 @@ mod tests {
             ..MappingConfig::default()
         };
         let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config);
+        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config).unwrap();
         let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
         let before = grid.log_odds[r * grid.width + c];
-        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config);
+        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config).unwrap();
         let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
         assert_eq!(grid.log_odds[r * grid.width + c], before);
         assert!(grid.cell_of(-20.0, 15.0).is_some());
@@ -441,11 +519,33 @@ mod tests {
         let integrated: Vec<bool> = scans
             .iter()
             .zip(&poses)
-            .map(|(s, p)| builder.add_scan(s, p))
+            .map(|(s, p)| builder.add_scan(s, p).unwrap())
             .collect();
         assert_eq!(integrated, [true, false, true]);
-        let built = build_map(&scans, &poses, Point::<2>::zeros(), &config);
+        let built = build_map(&scans, &poses, Point::<2>::zeros(), &config).unwrap();
         assert_eq!(builder.snapshot(), built);
         assert_eq!(builder.into_grid(), built);
+    }
+
+    #[test]
+    fn a_map_beyond_the_cell_limit_is_refused_and_left_unchanged() {
+        let config = MappingConfig::default();
+        let mut grid = OccupancyGrid::new(&config);
+        grid.integrate_scan([0.0, 0.0], &[[2.0, 0.0]], &config).unwrap();
+        let before = grid.clone();
+        // One corrupt endpoint 1e9 m away would need ~4e13 cells.
+        let e = grid
+            .integrate_scan([0.0, 0.0], &[[1e9, 0.0]], &config)
+            .unwrap_err();
+        assert!(e.cells > config.max_map_cells as f64);
+        assert_eq!(grid, before);
+        assert!(grid.integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config).is_err());
+        let pose = Rigid2::from_xy_yaw(1e9, 0.0, 0.0);
+        let message = e.at_scan(7, &pose).to_string();
+        assert!(
+            message.starts_with("scan 7 at pose x = 1000000000 m")
+                && message.contains("mapping.max_map_cells = 134217728"),
+            "{message}"
+        );
     }
 }

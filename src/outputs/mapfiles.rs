@@ -269,6 +269,69 @@ pub fn read_occupancy_png(path: &Path) -> Result<(usize, usize, Vec<CellState>)>
     Ok((width, height, cells))
 }
 
+/// Reads a binary (P5) PGM occupancy map as ROS map_server does in trinary mode with
+/// `negate: 0`: the same grey-level thresholds as [`read_occupancy_png`], so the 254 / 0 / 205
+/// values `write_map_server` writes read back as free / occupied / unknown. Same cell order.
+pub fn read_occupancy_pgm(path: &Path) -> Result<(usize, usize, Vec<CellState>)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+    let (width, height, pixels) = parse_pgm(&bytes).map_err(|m| Error::file(path, m))?;
+    let mut cells = Vec::with_capacity(width * height);
+    for row in 0..height {
+        let image_row = height - 1 - row;
+        let line = &pixels[image_row * width..(image_row + 1) * width];
+        cells.extend(line.iter().map(|&v| classify_pixel([v, v, v, 255])));
+    }
+    Ok((width, height, cells))
+}
+
+/// The header fields and pixels of an 8-bit binary PGM.
+fn parse_pgm(bytes: &[u8]) -> std::result::Result<(usize, usize, &[u8]), String> {
+    let mut pos = 0;
+    let mut fields = Vec::new();
+    // Magic, width, height, maxval: whitespace-separated, `#` comments to the end of a line.
+    while fields.len() < 4 {
+        while pos < bytes.len() && (bytes[pos].is_ascii_whitespace() || bytes[pos] == b'#') {
+            if bytes[pos] == b'#' {
+                while pos < bytes.len() && bytes[pos] != b'\n' {
+                    pos += 1;
+                }
+            } else {
+                pos += 1;
+            }
+        }
+        let start = pos;
+        while pos < bytes.len() && !bytes[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        if start == pos {
+            return Err("not a PGM image: the header ends early".into());
+        }
+        fields.push(String::from_utf8_lossy(&bytes[start..pos]).into_owned());
+    }
+    if fields[0] != "P5" {
+        return Err(format!("not a binary PGM image (magic {:?}, expected P5)", fields[0]));
+    }
+    let number = |i: usize| {
+        fields[i]
+            .parse::<usize>()
+            .map_err(|_| format!("PGM header: bad number {:?}", fields[i]))
+    };
+    let (width, height, maxval) = (number(1)?, number(2)?, number(3)?);
+    if maxval != 255 {
+        return Err(format!("PGM maxval {maxval}: only 8-bit maps (255) are read"));
+    }
+    // One whitespace byte separates the header from the pixels.
+    let pixels = bytes.get(pos + 1..).unwrap_or(&[]);
+    let expected = width.checked_mul(height).filter(|&n| n > 0);
+    match expected {
+        Some(n) if pixels.len() >= n => Ok((width, height, &pixels[..n])),
+        _ => Err(format!(
+            "PGM of {width}x{height} pixels holds {} bytes of pixels",
+            pixels.len()
+        )),
+    }
+}
+
 fn classify_pixel([r, g, b, a]: [u8; 4]) -> CellState {
     let max = r.max(g).max(b);
     let min = r.min(g).min(b);
@@ -299,6 +362,35 @@ mod tests {
         assert_eq!(classify_pixel([254, 254, 254, 255]), CellState::Free);
         assert_eq!(classify_pixel([255, 0, 0, 255]), CellState::Unknown);
         assert_eq!(classify_pixel([0, 0, 0, 0]), CellState::Unknown);
+    }
+
+    #[test]
+    fn written_pgm_reads_back_as_its_cells() {
+        let mut grid = OccupancyGrid {
+            resolution_m: 0.05,
+            origin_m: [0.0, 0.0],
+            width: 3,
+            height: 2,
+            log_odds: vec![4.0, -4.0, 0.0, -4.0, 4.0, 4.0],
+            hits: Vec::new(),
+            unknown_band: 0.05,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let (pgm, yaml) = (dir.path().join("m.pgm"), dir.path().join("m.yaml"));
+        write_map_server(&pgm, &yaml, &grid).unwrap();
+        let (w, h, cells) = read_occupancy_pgm(&pgm).unwrap();
+        assert_eq!((w, h), (3, 2));
+        let expected: Vec<CellState> = (0..2)
+            .flat_map(|r| (0..3).map(move |c| (c, r)))
+            .map(|(c, r)| grid.state(c, r))
+            .collect();
+        assert_eq!(cells, expected);
+        grid.log_odds[0] = 0.3;
+        write_map_server(&pgm, &yaml, &grid).unwrap();
+        // Between the band and map_saver's thresholds: unknown in the PGM.
+        assert_eq!(read_occupancy_pgm(&pgm).unwrap().2[0], CellState::Unknown);
+        std::fs::write(&pgm, b"P2\n1 1\n255\n0\n").unwrap();
+        assert!(read_occupancy_pgm(&pgm).is_err());
     }
 
     #[test]

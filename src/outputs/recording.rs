@@ -226,7 +226,8 @@ fn record_slam_run(
             &format!("{world}/robot"),
             &transform_of(&t_world_robot.to_rigid3()),
         )?;
-        map.add_scan(&run.scans_robot[i], &t_world_robot);
+        map.add_scan(&run.scans_robot[i], &t_world_robot)
+            .map_err(|e| e.at_scan(i, &t_world_robot))?;
         let last = i + 1 == n;
         if run.times_s[i] - last_snapshot_s >= SNAPSHOT_INTERVAL_S || last {
             last_snapshot_s = run.times_s[i];

@@ -79,6 +79,11 @@ pub struct WarmupReport {
     pub inlier_fraction: f64,
     /// ICP iterations of the winning start (coarse + fine).
     pub iterations: usize,
+    /// Whether the winning start's fine ICP converged (false: it stopped at its cap of
+    /// `fine_max_iterations`).
+    pub converged: bool,
+    /// The fine ICP's iteration cap.
+    pub fine_max_iterations: usize,
     /// Median over measured points of the distance to the nearest aligned model point (m).
     pub median_cloud_to_model_m: f64,
     /// The initial yaw (deg) of the winning start.
@@ -145,10 +150,10 @@ pub fn align_model_to_cloud(
         .map(|(_, t, iterations, yaw)| {
             let r = align(&cloud_sample, &model_target, t, &fine);
             let score = median_distance(&cloud_sample, &model_target, &r.transform);
-            (score, r.transform, iterations + r.iterations, *yaw)
+            (score, r.transform, iterations + r.iterations, *yaw, r.converged)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0));
-    let (_, t_model_cloud, iterations, yaw) = best.expect("at least one start");
+    let (_, t_model_cloud, iterations, yaw, converged) = best.expect("at least one start");
     // Final statistics on the full-resolution clouds.
     let t_cloud_model = t_model_cloud.inverse();
     let aligned_model = KdTarget::new(t_cloud_model.transform_points(model));
@@ -178,6 +183,8 @@ pub fn align_model_to_cloud(
             },
             inlier_fraction: inliers.len() as f64 / cloud.len() as f64,
             iterations,
+            converged,
+            fine_max_iterations: fine.max_iterations,
             median_cloud_to_model_m: median(distances),
             best_start_yaw_deg: yaw.to_degrees(),
         },
@@ -232,12 +239,18 @@ pub fn run_icp(args: &IcpArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(r).map_err(Error::msg)?);
     } else {
+        let iterations = match r.converged {
+            true => format!("{} iterations", r.iterations),
+            false => format!(
+                "{} iterations, did not converge (the fine stage stopped at its cap of {})",
+                r.iterations, r.fine_max_iterations
+            ),
+        };
         println!(
-            "median cloud-to-model {:.4} m, inliers {:.1} % (rmse {:.4} m), {} iterations, start yaw {:.0}°",
+            "median cloud-to-model {:.4} m, inliers {:.1} % (rmse {:.4} m), {iterations}, start yaw {:.0}°",
             r.median_cloud_to_model_m,
             100.0 * r.inlier_fraction,
             r.inlier_rmse_m,
-            r.iterations,
             r.best_start_yaw_deg
         );
         println!(

@@ -9,7 +9,7 @@ use crate::geometry::{Point, Rigid2};
 use crate::loop_closing::close_loops_2d;
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
-use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
+use crate::matching::{NeighbourSearch, OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 pub use crate::outputs::results::SlamRun;
 use crate::outputs::results::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED};
@@ -43,9 +43,15 @@ pub fn slam(
 ) -> Result<SlamRun> {
     let times_s: Vec<f64> = data.scans.iter().map(|s| s.logged_time_s).collect();
     let sync_times_s: Vec<f64> = data.scans.iter().map(|s| s.time_s).collect();
+    check_time_stamps(data, &sync_times_s)?;
     let odometry = timer.time("odometry", || {
         crate::odometry::poses_at(&data.odometry, &sync_times_s, &config.odometry)
     })?;
+    let (odometry, odometry_jumps) = crate::odometry::bridge_jumps(
+        odometry,
+        &sync_times_s,
+        config.dataset.max_speed_m_per_s,
+    );
 
     timer.start("scan_points");
     let mut invalid_readings = 0;
@@ -60,28 +66,44 @@ pub fn slam(
             pts.points_robot
         })
         .collect();
+    if scans_robot.iter().all(Vec::is_empty) {
+        return Err(Error::file(
+            &data.path,
+            format!(
+                "no valid reading in any scan ({} scans: {max_range_readings} readings at or \
+                 beyond the no-return range, {invalid_readings} invalid); nothing to map",
+                data.scans.len()
+            ),
+        ));
+    }
 
     let sensor_robot = data.t_robot_lidar.translation;
-    let map_of = |poses: &[Rigid2]| build_map(&scans_robot, poses, sensor_robot, &config.mapping);
+    let in_input = |e: Error| Error::file(&data.path, e);
+    let map_of = |poses: &[Rigid2]| {
+        build_map(&scans_robot, poses, sensor_robot, &config.mapping).map_err(in_input)
+    };
     // Two cores, while ICP (single-threaded) runs: the second builds the odometry map, which
     // needs nothing from the later stages, then the ICP map from each pose as it is chosen.
     // Scans are integrated in the same order as `build_map` would, so the maps are the same.
     let (matched, loop_closing, map_odometry, map_optimized, map_icp) =
         std::thread::scope(|s| -> Result<_> {
             let (pose_tx, pose_rx) = std::sync::mpsc::channel::<(usize, Rigid2)>();
-            let side_maps = s.spawn(|| {
-                let map_odometry = map_of(&odometry);
+            let side_maps = s.spawn(|| -> Result<_> {
+                let map_odometry = map_of(&odometry)?;
                 let mut icp_map = MapBuilder::new(sensor_robot, &config.mapping);
                 for (i, pose) in pose_rx {
-                    icp_map.add_scan(&scans_robot[i], &pose);
+                    icp_map
+                        .add_scan(&scans_robot[i], &pose)
+                        .map_err(|e| in_input(e.at_scan(i, &pose)))?;
                 }
-                (map_odometry, icp_map.into_grid())
+                Ok((map_odometry, icp_map.into_grid()))
             });
             timer.start("matching");
             let matched = match_scans(&scans_robot, &odometry, config, progress, |i, pose| {
-                // A closed receiver only means the map thread died; its join reports that.
+                // A closed receiver means the map thread stopped (an error its join reports).
                 pose_tx.send((i, *pose)).ok();
-            });
+            })
+            .map_err(in_input)?;
             drop(pose_tx);
             timer.start("graph");
             let loop_closing = match config.loop_closure.enabled {
@@ -94,8 +116,11 @@ pub fn slam(
                 false => None,
             };
             timer.start("maps");
-            let map_optimized = loop_closing.as_ref().map(|l| map_of(&l.optimized));
-            let (map_odometry, map_icp) = side_maps.join().expect("map thread panicked");
+            let map_optimized = loop_closing
+                .as_ref()
+                .map(|l| map_of(&l.optimized))
+                .transpose()?;
+            let (map_odometry, map_icp) = side_maps.join().expect("map thread panicked")?;
             Ok((matched, loop_closing, map_odometry, map_optimized, map_icp))
         })?;
     let MatchedScans {
@@ -119,6 +144,9 @@ pub fn slam(
     report
         .extra
         .insert("max_range_readings".into(), max_range_readings.into());
+    report
+        .extra
+        .insert("odometry_jumps".into(), odometry_jumps.into());
     if config.prediction.calibrate_odometry {
         report.extra.insert(
             "odometry_correction".into(),
@@ -166,6 +194,78 @@ pub struct MatchedScans {
     pub odometry_correction: OdometryCorrection,
 }
 
+/// Refuses scans that cannot be placed in time: several scans, all with one time stamp.
+fn check_time_stamps(data: &Dataset2d, sync_times_s: &[f64]) -> Result<()> {
+    match (sync_times_s.first(), sync_times_s.last()) {
+        (Some(first), Some(last)) if sync_times_s.len() > 1 && first >= last => {
+            Err(Error::file(
+                &data.path,
+                format!(
+                    "time stamps never increase: all {} scans are stamped {first} s, so \
+                     odometry cannot be matched to them",
+                    sync_times_s.len()
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The area the scan matcher's dense grid must cover so far: it is dense over the bounding
+/// box of the map points (plus a margin), so a corrupt range or pose would make it allocate
+/// without bound. Checked before each scan joins the matcher, against
+/// `mapping.max_map_cells`.
+struct MatcherExtent {
+    lo: [f64; 2],
+    hi: [f64; 2],
+    /// A registered pose lies within this (m) of its prediction (else the prediction is kept).
+    max_correction_m: f64,
+    cell_m: f64,
+    max_cells: usize,
+}
+
+/// The dense grid's growth margin (cells, each side), see `matching::grid`.
+const MATCHER_GRID_MARGIN_CELLS: f64 = 64.0;
+
+impl MatcherExtent {
+    fn new(config: &Config) -> Self {
+        Self {
+            lo: [f64::INFINITY; 2],
+            hi: [f64::NEG_INFINITY; 2],
+            max_correction_m: config.matching.max_correction_m,
+            cell_m: config.matching.map_voxel_m,
+            max_cells: config.mapping.max_map_cells,
+        }
+    }
+
+    /// Grows the extent by the disc any point of `scan_robot` can reach from `predicted`
+    /// (ICP may turn the scan about the prediction and move it by `max_correction_m`);
+    /// refuses scan `i` when the grid over it would exceed the cell limit.
+    fn include(&mut self, i: usize, scan_robot: &[Point<2>], predicted: &Rigid2) -> Result<()> {
+        let reach_m = scan_robot.iter().map(|p| p.norm()).fold(0.0, f64::max)
+            + self.max_correction_m;
+        let centre = [predicted.x(), predicted.y()];
+        for axis in 0..2 {
+            self.lo[axis] = self.lo[axis].min(centre[axis] - reach_m);
+            self.hi[axis] = self.hi[axis].max(centre[axis] + reach_m);
+        }
+        let side = |axis: usize| {
+            (self.hi[axis] - self.lo[axis]) / self.cell_m + 2.0 * MATCHER_GRID_MARGIN_CELLS + 1.0
+        };
+        let cells = side(0) * side(1);
+        if cells <= self.max_cells as f64 {
+            return Ok(());
+        }
+        let [x, y, yaw] = predicted.to_xy_yaw();
+        Err(Error::msg(format!(
+            "scan {i} at predicted pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: the scan \
+             matcher's grid would need {cells:.3e} cells at {} m, more than \
+             mapping.max_map_cells = {} (check that scan's pose and ranges, or raise the limit)",
+            self.cell_m, self.max_cells
+        )))
+    }
+}
+
 /// Scan-to-map ICP seeded by the (online-calibrated) odometry increment.
 /// `on_pose(i, T_world_robot)` is called for each scan as soon as its pose is chosen.
 pub fn match_scans(
@@ -174,7 +274,9 @@ pub fn match_scans(
     config: &Config,
     progress: bool,
     mut on_pose: impl FnMut(usize, &Rigid2),
-) -> MatchedScans {
+) -> Result<MatchedScans> {
+    let mut extent = (config.matching.neighbour_search == NeighbourSearch::DenseGrid)
+        .then(|| MatcherExtent::new(config));
     let mut matcher = ScanToMap::<2>::new(config.matching);
     let mut calibration = OdometryCalibration::new(config.prediction);
     let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
@@ -188,6 +290,9 @@ pub fn match_scans(
             0 => odometry[0],
             _ => poses[i - 1].compose(&calibration.correct(&odometry[i - 1].between(&odometry[i]))),
         };
+        if let Some(extent) = &mut extent {
+            extent.include(i, scan, &predicted)?;
+        }
         let registered = matcher.register(scan, &predicted);
         matcher.update_threshold(&predicted, &registered.pose);
         fallbacks += registered.fallback as usize;
@@ -207,11 +312,11 @@ pub fn match_scans(
         bar.inc(1);
     }
     bar.finish_and_clear();
-    MatchedScans {
+    Ok(MatchedScans {
         poses,
         fallbacks,
         odometry_correction: *calibration.correction(),
-    }
+    })
 }
 
 fn xy(poses: &[Rigid2]) -> Vec<[f64; 2]> {

@@ -1,0 +1,433 @@
+//! Range checks of every configuration value, run when a configuration is loaded (and in a
+//! unit test for the defaults): a value outside its range would otherwise hang a run (a zero
+//! voxel), silently degrade it (a NaN gate) or panic deep inside a stage (a zero stride).
+//!
+//! Each section struct implements [`Validate`]; the section's name is passed in because the
+//! same struct serves several sections (`[matching]` and `[kitti.registration]`,
+//! `[loop_closure]` and `[kitti.loop_closure]`).
+
+use crate::dataset::DatasetConfig;
+use crate::loop_closing::LoopClosureConfig;
+use crate::maps::MappingConfig;
+use crate::maps::bev::BevParams;
+use crate::maps::texture::{KinectCalibration, TextureConfig};
+use crate::matching::motion::PredictionConfig;
+use crate::matching::{IcpParams, ScanToMapParams};
+use crate::odometry::OdometryConfig;
+use crate::pipeline::kitti::KittiConfig;
+use std::f64::consts::PI;
+use std::fmt::Display;
+
+/// One value out of its range: `[section] key = value: must be ...`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("[{section}] {key} = {value}: must be {allowed}")]
+pub struct ConfigError {
+    pub section: String,
+    pub key: String,
+    pub value: String,
+    pub allowed: String,
+}
+
+pub type Checked = Result<(), ConfigError>;
+
+/// Checks of the values of one section, named in the errors.
+#[derive(Clone, Copy, Debug)]
+pub struct Section<'a>(pub &'a str);
+
+impl Section<'_> {
+    /// `ok`, or an error saying `key = value` must be `allowed`.
+    pub fn require(&self, ok: bool, key: &str, value: impl Display, allowed: impl Display) -> Checked {
+        if ok {
+            return Ok(());
+        }
+        Err(ConfigError {
+            section: self.0.to_string(),
+            key: key.to_string(),
+            value: value.to_string(),
+            allowed: allowed.to_string(),
+        })
+    }
+
+    /// A finite number in [lo, hi].
+    pub fn within(&self, key: &str, v: f64, lo: f64, hi: f64) -> Checked {
+        let allowed = format!("a finite number in [{lo}, {hi}]");
+        self.require(v.is_finite() && (lo..=hi).contains(&v), key, v, allowed)
+    }
+
+    pub fn finite(&self, key: &str, v: f64) -> Checked {
+        self.require(v.is_finite(), key, v, "a finite number")
+    }
+
+    pub fn positive(&self, key: &str, v: f64) -> Checked {
+        self.require(v.is_finite() && v > 0.0, key, v, "a finite number > 0")
+    }
+
+    pub fn non_negative(&self, key: &str, v: f64) -> Checked {
+        self.require(v.is_finite() && v >= 0.0, key, v, "a finite number >= 0")
+    }
+
+    pub fn negative(&self, key: &str, v: f64) -> Checked {
+        self.require(v.is_finite() && v < 0.0, key, v, "a finite number < 0")
+    }
+
+    /// A fraction in [0, 1].
+    pub fn fraction(&self, key: &str, v: f64) -> Checked {
+        self.within(key, v, 0.0, 1.0)
+    }
+
+    /// An angle in [0, π] (a larger bound on a rotation angle means the same as π).
+    pub fn angle(&self, key: &str, v: f64) -> Checked {
+        self.within(key, v, 0.0, PI)
+    }
+
+    /// A count in [lo, hi].
+    pub fn count(&self, key: &str, n: usize, lo: usize, hi: usize) -> Checked {
+        self.require((lo..=hi).contains(&n), key, n, format!("an integer in [{lo}, {hi}]"))
+    }
+
+    /// A sub-section's name.
+    pub fn sub(&self, name: &str) -> String {
+        format!("{}.{name}", self.0)
+    }
+}
+
+/// Most iterations any iterative stage may be configured for: beyond this a run only looks
+/// hung.
+const MAX_ITERATIONS: usize = 100_000;
+
+/// A configuration section whose values can be range-checked.
+pub trait Validate {
+    /// Checks every value; `section` names the section in the error.
+    fn check(&self, section: &str) -> Checked;
+}
+
+impl Validate for DatasetConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        if let Some(r) = self.carmen_max_range_m {
+            s.positive("carmen_max_range_m", r)?;
+        }
+        s.finite("ece276a_lidar_forward_m", self.ece276a_lidar_forward_m)?;
+        s.positive("max_speed_m_per_s", self.max_speed_m_per_s)
+    }
+}
+
+impl Validate for OdometryConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.positive("m_per_tick", self.m_per_tick)?;
+        s.positive("track_width_m", self.track_width_m)?;
+        if let Some(b) = self.gyro_bias_rad_s {
+            s.finite("gyro_bias_rad_s", b)?;
+        }
+        if let Some(w) = self.gyro_bias_window_max_s {
+            s.positive("gyro_bias_window_max_s", w)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for IcpParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.count("max_iterations", self.max_iterations, 1, MAX_ITERATIONS)?;
+        s.positive("max_correspondence_m", self.max_correspondence_m)?;
+        s.positive("kernel_scale_fraction", self.kernel_scale_fraction)?;
+        s.non_negative("convergence_translation_m", self.convergence_translation_m)?;
+        s.non_negative("convergence_rotation_rad", self.convergence_rotation_rad)?;
+        s.count("threads", self.threads, 0, 1024)
+    }
+}
+
+impl Validate for ScanToMapParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        // A zero voxel puts every point into one voxel key (division by zero), a negative one
+        // mirrors the keys: both break the map and the dense grid.
+        s.positive("map_voxel_m", self.map_voxel_m)?;
+        s.positive("scan_voxel_m", self.scan_voxel_m)?;
+        s.count("max_points_per_voxel", self.max_points_per_voxel, 1, 1_000_000)?;
+        s.positive("local_map_radius_m", self.local_map_radius_m)?;
+        s.non_negative("keyframe_translation_m", self.keyframe_translation_m)?;
+        s.non_negative("keyframe_rotation_rad", self.keyframe_rotation_rad)?;
+        s.non_negative("register_min_translation_m", self.register_min_translation_m)?;
+        s.non_negative("register_min_rotation_rad", self.register_min_rotation_rad)?;
+        s.non_negative("refine_threshold_m", self.refine_threshold_m)?;
+        s.fraction("retry_inlier_fraction", self.retry_inlier_fraction)?;
+        s.angle("retry_yaw_step_rad", self.retry_yaw_step_rad)?;
+        // Each step costs two more ICP runs per doubted scan.
+        s.count("retry_yaw_steps", self.retry_yaw_steps, 0, 100)?;
+        s.positive("initial_threshold_m", self.initial_threshold_m)?;
+        s.non_negative("min_threshold_m", self.min_threshold_m)?;
+        s.non_negative("max_threshold_m", self.max_threshold_m)?;
+        s.require(
+            self.max_threshold_m == 0.0 || self.max_threshold_m >= self.min_threshold_m,
+            "max_threshold_m",
+            self.max_threshold_m,
+            format!("0 (no bound) or >= min_threshold_m = {}", self.min_threshold_m),
+        )?;
+        s.non_negative("min_motion_m", self.min_motion_m)?;
+        s.positive("max_range_m", self.max_range_m)?;
+        s.fraction("min_inlier_fraction", self.min_inlier_fraction)?;
+        s.non_negative("max_correction_m", self.max_correction_m)?;
+        s.angle("max_correction_rad", self.max_correction_rad)?;
+        s.require(
+            self.insert_voxel_fraction > 0.0 && self.insert_voxel_fraction <= 1.0,
+            "insert_voxel_fraction",
+            self.insert_voxel_fraction,
+            "a number in (0, 1]",
+        )?;
+        // Two-stage downsampling draws the registration source from the map-insert points:
+        // a scan voxel below the insert voxel would silently register at the insert voxel.
+        let insert_voxel_m = self.map_voxel_m * self.insert_voxel_fraction;
+        s.require(
+            !self.two_stage_downsampling || self.scan_voxel_m >= insert_voxel_m,
+            "scan_voxel_m",
+            self.scan_voxel_m,
+            format!(
+                ">= map_voxel_m × insert_voxel_fraction = {insert_voxel_m} with \
+                 two_stage_downsampling = true"
+            ),
+        )?;
+        s.non_negative("map_min_point_spacing_m", self.map_min_point_spacing_m)?;
+        s.non_negative("translation_prior_weight", self.translation_prior_weight)?;
+        self.icp.check(&s.sub("icp"))
+    }
+}
+
+impl Validate for PredictionConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        let window = self.calibration_window_scans;
+        s.require(
+            window.is_finite() && window >= 1.0,
+            "calibration_window_scans",
+            window,
+            "a finite number >= 1",
+        )?;
+        s.non_negative(
+            "calibration_max_yaw_error_rad",
+            self.calibration_max_yaw_error_rad,
+        )?;
+        s.non_negative(
+            "calibration_max_forward_error_m",
+            self.calibration_max_forward_error_m,
+        )?;
+        s.non_negative(
+            "calibration_max_coefficient",
+            self.calibration_max_coefficient,
+        )
+    }
+}
+
+impl Validate for LoopClosureConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.count("rounds", self.rounds, 0, 100)?;
+        let k = s.sub("keyframes");
+        let k = Section(&k);
+        k.non_negative("translation_m", self.keyframes.translation_m)?;
+        k.non_negative("rotation_rad", self.keyframes.rotation_rad)?;
+        let c = s.sub("candidates");
+        Section(&c).non_negative("radius_m", self.candidates.radius_m)?;
+        let v = s.sub("verification");
+        let v = Section(&v);
+        let ver = &self.verification;
+        v.non_negative("voxel_m", ver.voxel_m)?;
+        v.non_negative("coarse_gate_m", ver.coarse_gate_m)?;
+        v.count(
+            "coarse_max_iterations",
+            ver.coarse_max_iterations,
+            0,
+            MAX_ITERATIONS,
+        )?;
+        v.positive("fine_gate_m", ver.fine_gate_m)?;
+        v.count("fine_max_iterations", ver.fine_max_iterations, 1, MAX_ITERATIONS)?;
+        let g = s.sub("gate");
+        let g = Section(&g);
+        g.fraction("min_inlier_fraction", self.gate.min_inlier_fraction)?;
+        g.non_negative("max_inlier_rmse_m", self.gate.max_inlier_rmse_m)?;
+        g.non_negative("max_correction_m", self.gate.max_correction_m)?;
+        g.angle("max_correction_rad", self.gate.max_correction_rad)?;
+        let e = s.sub("edges");
+        let e = Section(&e);
+        let edges = &self.edges;
+        for (key, v) in [
+            ("odometry_sigma_m", edges.odometry_sigma_m),
+            ("odometry_sigma_rad", edges.odometry_sigma_rad),
+            ("closure_sigma_m", edges.closure_sigma_m),
+            ("closure_sigma_rad", edges.closure_sigma_rad),
+            ("closure_kernel_width", edges.closure_kernel_width),
+            ("wheel_sigma_m", edges.wheel_sigma_m),
+            ("wheel_sigma_rad", edges.wheel_sigma_rad),
+            ("wheel_kernel_width", edges.wheel_kernel_width),
+        ] {
+            e.positive(key, v)?;
+        }
+        let widening = edges.closure_kernel_widening;
+        e.require(
+            widening.is_finite() && widening >= 1.0,
+            "closure_kernel_widening",
+            widening,
+            "a finite number >= 1 (1 = off)",
+        )?;
+        let o = s.sub("optimizer");
+        let o = Section(&o);
+        let opt = &self.optimizer;
+        o.count("max_iterations", opt.max_iterations, 0, MAX_ITERATIONS)?;
+        o.non_negative("relative_tolerance", opt.relative_tolerance)?;
+        o.non_negative("absolute_tolerance", opt.absolute_tolerance)?;
+        o.positive("lm_initial_lambda", opt.lm_initial_lambda)
+    }
+}
+
+impl Validate for MappingConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.positive("resolution_m", self.resolution_m)?;
+        // Hits must add evidence of occupancy and misses of free space, and the clamps must
+        // keep both reachable, or every cell ends the same.
+        s.positive("log_odds_hit", self.log_odds_hit)?;
+        s.negative("log_odds_miss", self.log_odds_miss)?;
+        s.negative("log_odds_min", self.log_odds_min)?;
+        s.positive("log_odds_max", self.log_odds_max)?;
+        s.non_negative("unknown_band", self.unknown_band)?;
+        s.non_negative("min_translation_m", self.min_translation_m)?;
+        s.non_negative("min_rotation_rad", self.min_rotation_rad)?;
+        s.non_negative("growth_margin_m", self.growth_margin_m)?;
+        s.fraction("spill_min_hit_fraction", self.spill_min_hit_fraction)?;
+        s.count("max_map_cells", self.max_map_cells, 1, usize::MAX)
+    }
+}
+
+impl Validate for KinectCalibration {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        for (i, v) in self.position_body_m.iter().enumerate() {
+            s.finite(&format!("position_body_m[{i}]"), *v)?;
+        }
+        for (key, v) in [
+            ("roll_rad", self.roll_rad),
+            ("pitch_rad", self.pitch_rad),
+            ("yaw_rad", self.yaw_rad),
+            ("cu_px", self.cu_px),
+            ("cv_px", self.cv_px),
+            ("disparity_scale", self.disparity_scale),
+            ("disparity_offset", self.disparity_offset),
+            ("depth_numerator_m", self.depth_numerator_m),
+            ("rgb_a", self.rgb_a),
+            ("rgb_b_i", self.rgb_b_i),
+            ("rgb_c", self.rgb_c),
+            ("rgb_b_j", self.rgb_b_j),
+        ] {
+            s.finite(key, v)?;
+        }
+        s.positive("fx_px", self.fx_px)?;
+        s.positive("fy_px", self.fy_px)?;
+        // The RGB pixel is divided by it.
+        s.require(
+            self.rgb_s.is_finite() && self.rgb_s != 0.0,
+            "rgb_s",
+            self.rgb_s,
+            "a finite number other than 0",
+        )
+    }
+}
+
+impl Validate for TextureConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.finite("floor_height_m", self.floor_height_m)?;
+        s.non_negative("floor_tolerance_m", self.floor_tolerance_m)?;
+        s.non_negative("min_depth_m", self.min_depth_m)?;
+        s.require(
+            self.max_depth_m.is_finite() && self.max_depth_m > self.min_depth_m,
+            "max_depth_m",
+            self.max_depth_m,
+            format!("a finite number > min_depth_m = {}", self.min_depth_m),
+        )?;
+        // Strides step through frames and pixels: 0 would never advance.
+        s.count("frame_stride", self.frame_stride, 1, usize::MAX)?;
+        s.count("pixel_stride", self.pixel_stride, 1, usize::MAX)?;
+        s.non_negative("max_pair_dt_s", self.max_pair_dt_s)?;
+        self.calibration.check(&s.sub("calibration"))
+    }
+}
+
+impl Validate for BevParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.positive("metres_per_pixel", self.metres_per_pixel)?;
+        s.count("max_side_px", self.max_side_px, 1, 65_535)?;
+        s.non_negative("margin_m", self.margin_m)?;
+        s.within("low_percentile", self.low_percentile, 0.0, 100.0)?;
+        s.within(
+            "high_percentile",
+            self.high_percentile,
+            self.low_percentile,
+            100.0,
+        )
+    }
+}
+
+impl Validate for KittiConfig {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.finite("vertical_correction_deg", self.vertical_correction_deg)?;
+        s.non_negative("min_range_m", self.min_range_m)?;
+        s.require(
+            self.max_range_m.is_finite() && self.max_range_m > self.min_range_m,
+            "max_range_m",
+            self.max_range_m,
+            format!("a finite number > min_range_m = {}", self.min_range_m),
+        )?;
+        self.registration.check(&s.sub("registration"))?;
+        s.positive("output_map_voxel_m", self.output_map_voxel_m)?;
+        self.bev.check(&s.sub("bev"))?;
+        self.loop_closure.check(&s.sub("loop_closure"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_out_of_range_value_names_section_key_value_and_range() {
+        let params = ScanToMapParams {
+            map_voxel_m: 0.0,
+            ..ScanToMapParams::default()
+        };
+        let e = params.check("matching").unwrap_err().to_string();
+        assert_eq!(e, "[matching] map_voxel_m = 0: must be a finite number > 0");
+        let params = ScanToMapParams {
+            scan_voxel_m: f64::NAN,
+            ..ScanToMapParams::default()
+        };
+        let e = params.check("matching").unwrap_err().to_string();
+        assert_eq!(e, "[matching] scan_voxel_m = NaN: must be a finite number > 0");
+    }
+
+    #[test]
+    fn sub_sections_are_named() {
+        let mut kitti = KittiConfig::default();
+        kitti.registration.icp.max_iterations = 0;
+        let e = kitti.check("kitti").unwrap_err().to_string();
+        assert!(e.starts_with("[kitti.registration.icp] max_iterations = 0"), "{e}");
+        let mut lc = LoopClosureConfig::default();
+        lc.gate.min_inlier_fraction = 1.5;
+        let e = lc.check("loop_closure").unwrap_err().to_string();
+        assert!(e.starts_with("[loop_closure.gate] min_inlier_fraction = 1.5"), "{e}");
+    }
+
+    #[test]
+    fn two_stage_downsampling_needs_a_scan_voxel_at_least_the_insert_voxel() {
+        let mut p = KittiConfig::default().registration;
+        assert!(p.check("kitti.registration").is_ok());
+        p.scan_voxel_m = 0.4 * p.map_voxel_m;
+        let e = p.check("kitti.registration").unwrap_err().to_string();
+        assert!(e.contains("scan_voxel_m = 0.4") && e.contains("two_stage"), "{e}");
+        p.two_stage_downsampling = false;
+        assert!(p.check("kitti.registration").is_ok());
+    }
+}
