@@ -51,14 +51,17 @@ impl Config {
         let mut merged = toml::Table::try_from(Self::default())
             .map_err(|e| format!("the default configuration: {e}"))?;
         merge_tables(&mut merged, overrides);
-        let config: Self = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
-            // The merged table has no positions: the text alone (over the 2D defaults) names
-            // the same type error with its line.
-            match toml::from_str::<Self>(text) {
-                Err(located_error) => located(text, &located_error),
-                Ok(_) => e.message().to_string(),
-            }
-        })?;
+        let config: Self =
+            toml::Value::Table(merged)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    // The merged table has no positions: the text alone (over the 2D defaults) names
+                    // the same type error with its line.
+                    match toml::from_str::<Self>(text) {
+                        Err(located_error) => located(text, &located_error),
+                        Ok(_) => e.message().to_string(),
+                    }
+                })?;
         config.validate().map_err(|e| e.to_string())?;
         Ok(config)
     }
@@ -191,12 +194,13 @@ fn check_keys(text: &str, table: &toml::Table, path: &str) -> std::result::Resul
 
 /// The first line (1-based) that sets `key` or opens a table ending in it.
 fn key_line(text: &str, key: &str) -> Option<usize> {
-    text.lines().position(|line| {
-        let line = line.trim().trim_start_matches('[').trim_end_matches(']');
-        let name = line.split('=').next().unwrap_or("").trim();
-        name == key || name.ends_with(&format!(".{key}"))
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|line| {
+            let line = line.trim().trim_start_matches('[').trim_end_matches(']');
+            let name = line.split('=').next().unwrap_or("").trim();
+            name == key || name.ends_with(&format!(".{key}"))
+        })
+        .map(|i| i + 1)
 }
 
 /// The candidate nearest to `key` by edit distance (ties: the first).
@@ -317,8 +321,8 @@ mod tests {
             e,
             "line 2: unknown key \"resolutoin_m\" in [mapping] (did you mean \"resolution_m\"?)"
         );
-        let e = Config::from_toml_str("[kitti.loop_closure.gate]\nmax_corection_m = 1\n")
-            .unwrap_err();
+        let e =
+            Config::from_toml_str("[kitti.loop_closure.gate]\nmax_corection_m = 1\n").unwrap_err();
         assert!(e.contains("[kitti.loop_closure.gate]") && e.contains("\"max_correction_m\""));
         let e = Config::from_toml_str("[maping]\n").unwrap_err();
         assert!(e.contains("top level") && e.contains("\"mapping\""), "{e}");
@@ -327,7 +331,10 @@ mod tests {
     #[test]
     fn type_and_syntax_errors_name_the_line_and_key() {
         let e = Config::from_toml_str("[loop_closure]\n\nenabled = \"yes\"\n").unwrap_err();
-        assert!(e.starts_with("line 3 ([loop_closure] enabled): invalid type"), "{e}");
+        assert!(
+            e.starts_with("line 3 ([loop_closure] enabled): invalid type"),
+            "{e}"
+        );
         let e = Config::from_toml_str("[mapping]\nresolution_m = = 0.1\n").unwrap_err();
         assert!(e.starts_with("line 2"), "{e}");
         assert!(!e.contains('\n'), "{e}");
@@ -336,11 +343,26 @@ mod tests {
     #[test]
     fn values_are_range_checked_when_loaded() {
         for (text, needle) in [
-            ("[matching]\nmap_voxel_m = 0\n", "[matching] map_voxel_m = 0: must be"),
-            ("[matching]\nmap_voxel_m = -1\n", "[matching] map_voxel_m = -1: must be"),
-            ("[matching]\nscan_voxel_m = 0\n", "[matching] scan_voxel_m = 0: must be"),
-            ("[matching]\nscan_voxel_m = nan\n", "[matching] scan_voxel_m = NaN: must be"),
-            ("[texture]\nframe_stride = 0\n", "[texture] frame_stride = 0: must be"),
+            (
+                "[matching]\nmap_voxel_m = 0\n",
+                "[matching] map_voxel_m = 0: must be",
+            ),
+            (
+                "[matching]\nmap_voxel_m = -1\n",
+                "[matching] map_voxel_m = -1: must be",
+            ),
+            (
+                "[matching]\nscan_voxel_m = 0\n",
+                "[matching] scan_voxel_m = 0: must be",
+            ),
+            (
+                "[matching]\nscan_voxel_m = nan\n",
+                "[matching] scan_voxel_m = NaN: must be",
+            ),
+            (
+                "[texture]\nframe_stride = 0\n",
+                "[texture] frame_stride = 0: must be",
+            ),
         ] {
             let e = Config::from_toml_str(text).unwrap_err();
             assert!(e.starts_with(needle), "{text}: {e}");

@@ -36,7 +36,13 @@ pub struct Section<'a>(pub &'a str);
 
 impl Section<'_> {
     /// `ok`, or an error saying `key = value` must be `allowed`.
-    pub fn require(&self, ok: bool, key: &str, value: impl Display, allowed: impl Display) -> Checked {
+    pub fn require(
+        &self,
+        ok: bool,
+        key: &str,
+        value: impl Display,
+        allowed: impl Display,
+    ) -> Checked {
         if ok {
             return Ok(());
         }
@@ -82,7 +88,12 @@ impl Section<'_> {
 
     /// A count in [lo, hi].
     pub fn count(&self, key: &str, n: usize, lo: usize, hi: usize) -> Checked {
-        self.require((lo..=hi).contains(&n), key, n, format!("an integer in [{lo}, {hi}]"))
+        self.require(
+            (lo..=hi).contains(&n),
+            key,
+            n,
+            format!("an integer in [{lo}, {hi}]"),
+        )
     }
 
     /// A sub-section's name.
@@ -146,11 +157,19 @@ impl Validate for ScanToMapParams {
         // mirrors the keys: both break the map and the dense grid.
         s.positive("map_voxel_m", self.map_voxel_m)?;
         s.positive("scan_voxel_m", self.scan_voxel_m)?;
-        s.count("max_points_per_voxel", self.max_points_per_voxel, 1, 1_000_000)?;
+        s.count(
+            "max_points_per_voxel",
+            self.max_points_per_voxel,
+            1,
+            1_000_000,
+        )?;
         s.positive("local_map_radius_m", self.local_map_radius_m)?;
         s.non_negative("keyframe_translation_m", self.keyframe_translation_m)?;
         s.non_negative("keyframe_rotation_rad", self.keyframe_rotation_rad)?;
-        s.non_negative("register_min_translation_m", self.register_min_translation_m)?;
+        s.non_negative(
+            "register_min_translation_m",
+            self.register_min_translation_m,
+        )?;
         s.non_negative("register_min_rotation_rad", self.register_min_rotation_rad)?;
         s.non_negative("refine_threshold_m", self.refine_threshold_m)?;
         s.fraction("retry_inlier_fraction", self.retry_inlier_fraction)?;
@@ -164,7 +183,10 @@ impl Validate for ScanToMapParams {
             self.max_threshold_m == 0.0 || self.max_threshold_m >= self.min_threshold_m,
             "max_threshold_m",
             self.max_threshold_m,
-            format!("0 (no bound) or >= min_threshold_m = {}", self.min_threshold_m),
+            format!(
+                "0 (no bound) or >= min_threshold_m = {}",
+                self.min_threshold_m
+            ),
         )?;
         s.non_negative("min_motion_m", self.min_motion_m)?;
         s.positive("max_range_m", self.max_range_m)?;
@@ -242,7 +264,12 @@ impl Validate for LoopClosureConfig {
             MAX_ITERATIONS,
         )?;
         v.positive("fine_gate_m", ver.fine_gate_m)?;
-        v.count("fine_max_iterations", ver.fine_max_iterations, 1, MAX_ITERATIONS)?;
+        v.count(
+            "fine_max_iterations",
+            ver.fine_max_iterations,
+            1,
+            MAX_ITERATIONS,
+        )?;
         let g = s.sub("gate");
         let g = Section(&g);
         g.fraction("min_inlier_fraction", self.gate.min_inlier_fraction)?;
@@ -405,7 +432,10 @@ mod tests {
             ..ScanToMapParams::default()
         };
         let e = params.check("matching").unwrap_err().to_string();
-        assert_eq!(e, "[matching] scan_voxel_m = NaN: must be a finite number > 0");
+        assert_eq!(
+            e,
+            "[matching] scan_voxel_m = NaN: must be a finite number > 0"
+        );
     }
 
     #[test]
@@ -413,11 +443,17 @@ mod tests {
         let mut kitti = KittiConfig::default();
         kitti.registration.icp.max_iterations = 0;
         let e = kitti.check("kitti").unwrap_err().to_string();
-        assert!(e.starts_with("[kitti.registration.icp] max_iterations = 0"), "{e}");
+        assert!(
+            e.starts_with("[kitti.registration.icp] max_iterations = 0"),
+            "{e}"
+        );
         let mut lc = LoopClosureConfig::default();
         lc.gate.min_inlier_fraction = 1.5;
         let e = lc.check("loop_closure").unwrap_err().to_string();
-        assert!(e.starts_with("[loop_closure.gate] min_inlier_fraction = 1.5"), "{e}");
+        assert!(
+            e.starts_with("[loop_closure.gate] min_inlier_fraction = 1.5"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -426,7 +462,10 @@ mod tests {
         assert!(p.check("kitti.registration").is_ok());
         p.scan_voxel_m = 0.4 * p.map_voxel_m;
         let e = p.check("kitti.registration").unwrap_err().to_string();
-        assert!(e.contains("scan_voxel_m = 0.4") && e.contains("two_stage"), "{e}");
+        assert!(
+            e.contains("scan_voxel_m = 0.4") && e.contains("two_stage"),
+            "{e}"
+        );
         p.two_stage_downsampling = false;
         assert!(p.check("kitti.registration").is_ok());
     }

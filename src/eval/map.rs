@@ -134,10 +134,7 @@ pub fn evaluate(gt: &CellMap, est: &CellMap) -> MapReport {
 /// Reads two occupancy maps (PNG, PGM or map_server YAML, see [`CellMap::read`]) and
 /// [`evaluate`]s them.
 pub fn evaluate_files(gt_png: &Path, est_png: &Path) -> Result<MapReport> {
-    Ok(evaluate(
-        &CellMap::read(gt_png)?,
-        &CellMap::read(est_png)?,
-    ))
+    Ok(evaluate(&CellMap::read(gt_png)?, &CellMap::read(est_png)?))
 }
 
 /// The IoUs with `est` placed at a given `offset` (estimate cell (c, r) on gt (c+dx, r+dy)).

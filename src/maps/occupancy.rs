@@ -451,8 +451,7 @@ mod tests {
         let scan: Vec<Point<2>> = (0..=40)
             .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
             .collect();
-        let grid =
-            build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config).unwrap();
+        let grid = build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config).unwrap();
         let (c, r) = grid.cell_of(2.01, 0.01).unwrap();
         assert_eq!(grid.state(c, r), CellState::Occupied);
         let (c, r) = grid.cell_of(1.0, 0.01).unwrap();
@@ -472,7 +471,8 @@ mod tests {
         for k in 0..200 {
             let x = if k % 100 == 7 { 2.075 } else { 2.025 };
             let endpoints: Vec<[f64; 2]> = (0..20).map(|i| [x, -0.5 + i as f64 * 0.05]).collect();
-            grid.integrate_scan([0.0, 0.0], &endpoints, &config).unwrap();
+            grid.integrate_scan([0.0, 0.0], &endpoints, &config)
+                .unwrap();
         }
         let behind = grid.cell_of(2.075, 0.01).unwrap();
         assert_eq!(grid.state(behind.0, behind.1), CellState::Occupied);
@@ -493,10 +493,12 @@ mod tests {
             ..MappingConfig::default()
         };
         let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config).unwrap();
+        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config)
+            .unwrap();
         let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
         let before = grid.log_odds[r * grid.width + c];
-        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config).unwrap();
+        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config)
+            .unwrap();
         let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
         assert_eq!(grid.log_odds[r * grid.width + c], before);
         assert!(grid.cell_of(-20.0, 15.0).is_some());
@@ -531,7 +533,8 @@ mod tests {
     fn a_map_beyond_the_cell_limit_is_refused_and_left_unchanged() {
         let config = MappingConfig::default();
         let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[2.0, 0.0]], &config).unwrap();
+        grid.integrate_scan([0.0, 0.0], &[[2.0, 0.0]], &config)
+            .unwrap();
         let before = grid.clone();
         // One corrupt endpoint 1e9 m away would need ~4e13 cells.
         let e = grid
@@ -539,7 +542,10 @@ mod tests {
             .unwrap_err();
         assert!(e.cells > config.max_map_cells as f64);
         assert_eq!(grid, before);
-        assert!(grid.integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config).is_err());
+        assert!(
+            grid.integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config)
+                .is_err()
+        );
         let pose = Rigid2::from_xy_yaw(1e9, 0.0, 0.0);
         let message = e.at_scan(7, &pose).to_string();
         assert!(

@@ -309,7 +309,10 @@ fn parse_pgm(bytes: &[u8]) -> std::result::Result<(usize, usize, &[u8]), String>
         fields.push(String::from_utf8_lossy(&bytes[start..pos]).into_owned());
     }
     if fields[0] != "P5" {
-        return Err(format!("not a binary PGM image (magic {:?}, expected P5)", fields[0]));
+        return Err(format!(
+            "not a binary PGM image (magic {:?}, expected P5)",
+            fields[0]
+        ));
     }
     let number = |i: usize| {
         fields[i]
@@ -318,7 +321,9 @@ fn parse_pgm(bytes: &[u8]) -> std::result::Result<(usize, usize, &[u8]), String>
     };
     let (width, height, maxval) = (number(1)?, number(2)?, number(3)?);
     if maxval != 255 {
-        return Err(format!("PGM maxval {maxval}: only 8-bit maps (255) are read"));
+        return Err(format!(
+            "PGM maxval {maxval}: only 8-bit maps (255) are read"
+        ));
     }
     // One whitespace byte separates the header from the pixels.
     let pixels = bytes.get(pos + 1..).unwrap_or(&[]);

@@ -7,7 +7,8 @@
 //!
 //! Scores: ATE RMSE (m, after rigid alignment, `eval::ate`) of each trajectory against
 //! `groundtruth/trajectory.tum`; map IoU (`eval::map`) of the best map (optimised if the
-//! pipeline produced one, else ICP) against `groundtruth/occupancy.png`; texture error
+//! pipeline produced one, else ICP) against `groundtruth/occupancy.png`, scored from the run's
+//! `map_{optimized,icp}.pgm` exactly as `gridslam eval map GT.png MAP.pgm` scores it; texture error
 //! ([`crate::maps::texture::compare_textures`], mean absolute RGB error 0–255) of that map's
 //! texture against `groundtruth/texture.png`. The map frame is the robot's first pose, which
 //! the simulator puts at the world origin, so the texture needs no alignment.
@@ -86,9 +87,12 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let ate_optimized_m = run.optimized().map(ate_of);
     // The best map and trajectory: the optimised ones when the back-end ran.
     let (best_name, _, best_map) = run.best();
+    // Scored from the map_server PGM the run wrote, read back as `gridslam eval map` reads
+    // it, so both give the same numbers for the same map (the map PNG has the trajectory
+    // drawn over cells, and the PGM's classes are map_saver's, not the grid's own).
     let map_report = crate::eval::map::evaluate(
-        &CellMap::read_png(&gt_dir.join("occupancy.png"))?,
-        &CellMap::from_grid(best_map),
+        &CellMap::read(&gt_dir.join("occupancy.png"))?,
+        &CellMap::read(&run_dir.join(format!("map_{best_name}.pgm")))?,
     );
     // `gridslam run` wrote texture_{odometry,icp,optimized}.png (the simulator writes images).
     if run.kinect.is_none() {

@@ -150,7 +150,13 @@ pub fn align_model_to_cloud(
         .map(|(_, t, iterations, yaw)| {
             let r = align(&cloud_sample, &model_target, t, &fine);
             let score = median_distance(&cloud_sample, &model_target, &r.transform);
-            (score, r.transform, iterations + r.iterations, *yaw, r.converged)
+            (
+                score,
+                r.transform,
+                iterations + r.iterations,
+                *yaw,
+                r.converged,
+            )
         })
         .min_by(|a, b| a.0.total_cmp(&b.0));
     let (_, t_model_cloud, iterations, yaw, converged) = best.expect("at least one start");

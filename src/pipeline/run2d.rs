@@ -47,11 +47,8 @@ pub fn slam(
     let odometry = timer.time("odometry", || {
         crate::odometry::poses_at(&data.odometry, &sync_times_s, &config.odometry)
     })?;
-    let (odometry, odometry_jumps) = crate::odometry::bridge_jumps(
-        odometry,
-        &sync_times_s,
-        config.dataset.max_speed_m_per_s,
-    );
+    let (odometry, odometry_jumps) =
+        crate::odometry::bridge_jumps(odometry, &sync_times_s, config.dataset.max_speed_m_per_s);
 
     timer.start("scan_points");
     let mut invalid_readings = 0;
@@ -197,16 +194,14 @@ pub struct MatchedScans {
 /// Refuses scans that cannot be placed in time: several scans, all with one time stamp.
 fn check_time_stamps(data: &Dataset2d, sync_times_s: &[f64]) -> Result<()> {
     match (sync_times_s.first(), sync_times_s.last()) {
-        (Some(first), Some(last)) if sync_times_s.len() > 1 && first >= last => {
-            Err(Error::file(
-                &data.path,
-                format!(
-                    "time stamps never increase: all {} scans are stamped {first} s, so \
+        (Some(first), Some(last)) if sync_times_s.len() > 1 && first >= last => Err(Error::file(
+            &data.path,
+            format!(
+                "time stamps never increase: all {} scans are stamped {first} s, so \
                      odometry cannot be matched to them",
-                    sync_times_s.len()
-                ),
-            ))
-        }
+                sync_times_s.len()
+            ),
+        )),
         _ => Ok(()),
     }
 }
@@ -242,8 +237,8 @@ impl MatcherExtent {
     /// (ICP may turn the scan about the prediction and move it by `max_correction_m`);
     /// refuses scan `i` when the grid over it would exceed the cell limit.
     fn include(&mut self, i: usize, scan_robot: &[Point<2>], predicted: &Rigid2) -> Result<()> {
-        let reach_m = scan_robot.iter().map(|p| p.norm()).fold(0.0, f64::max)
-            + self.max_correction_m;
+        let reach_m =
+            scan_robot.iter().map(|p| p.norm()).fold(0.0, f64::max) + self.max_correction_m;
         let centre = [predicted.x(), predicted.y()];
         for axis in 0..2 {
             self.lo[axis] = self.lo[axis].min(centre[axis] - reach_m);
