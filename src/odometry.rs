@@ -131,10 +131,11 @@ pub fn bridge_jumps(
     times_s: &[f64],
     max_speed_m_per_s: f64,
 ) -> (Vec<Rigid2>, usize) {
-    // `!(a <= b)` also catches a NaN step.
     let is_jump = |i: usize, step: &Rigid2| {
         let dt_s = (times_s[i] - times_s[i - 1]).max(1.0);
-        !(step.translation.norm() <= max_speed_m_per_s * dt_s)
+        let plausible = step.translation.norm() <= max_speed_m_per_s * dt_s;
+        // A NaN step is not plausible either.
+        !plausible
     };
     let first_jump = (1..poses.len()).find(|&i| is_jump(i, &poses[i - 1].between(&poses[i])));
     let Some(first_jump) = first_jump else {

@@ -329,7 +329,7 @@ fn eval_map_scores_the_pgm_pair_like_the_png() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     // A room: a wall ring around free space, unknown outside.
-    let (w, h) = (40, 30);
+    let (w, h): (usize, usize) = (40, 30);
     let log_odds = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);

@@ -240,9 +240,9 @@ impl MatcherExtent {
         let reach_m =
             scan_robot.iter().map(|p| p.norm()).fold(0.0, f64::max) + self.max_correction_m;
         let centre = [predicted.x(), predicted.y()];
-        for axis in 0..2 {
-            self.lo[axis] = self.lo[axis].min(centre[axis] - reach_m);
-            self.hi[axis] = self.hi[axis].max(centre[axis] + reach_m);
+        for ((lo, hi), c) in self.lo.iter_mut().zip(&mut self.hi).zip(centre) {
+            *lo = lo.min(c - reach_m);
+            *hi = hi.max(c + reach_m);
         }
         let side = |axis: usize| {
             (self.hi[axis] - self.lo[axis]) / self.cell_m + 2.0 * MATCHER_GRID_MARGIN_CELLS + 1.0
