@@ -251,7 +251,9 @@ fn located(text: &str, e: &toml::de::Error) -> String {
         (None, Some(k)) => format!(" ({k})"),
         _ => String::new(),
     };
-    format!("line {line_no}{place}: {}", e.message())
+    // toml's messages may span lines ("invalid string\nexpected ..."): keep one.
+    let message: Vec<&str> = e.message().split_whitespace().collect();
+    format!("line {line_no}{place}: {}", message.join(" "))
 }
 
 /// Recursively replaces the values of `base` with those of `overrides`.

@@ -263,6 +263,16 @@ impl OccupancyGrid {
         if endpoints_world.is_empty() {
             return Ok(());
         }
+        // f64::min would skip a NaN coordinate and leave it to the cell arithmetic.
+        let finite = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
+        if !finite(&sensor_world) || !endpoints_world.iter().all(finite) {
+            return Err(MapTooLarge {
+                cells: f64::NAN,
+                size_m: [f64::NAN; 2],
+                resolution_m: self.resolution_m,
+                max_cells: config.max_map_cells,
+            });
+        }
         let mut min = sensor_world;
         let mut max = sensor_world;
         for p in endpoints_world {
@@ -430,6 +440,12 @@ impl MapTooLarge {
     /// The one-line error naming the scan (index in the input) and its pose.
     pub fn at_scan(&self, scan: usize, pose: &crate::geometry::Rigid2) -> crate::Error {
         let [x, y, yaw] = pose.to_xy_yaw();
+        if self.cells.is_nan() {
+            return crate::Error::msg(format!(
+                "scan {scan} at pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: a point or the \
+                 pose is not a finite number, it cannot be mapped"
+            ));
+        }
         crate::Error::msg(format!(
             "scan {scan} at pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: the map would need \
              {:.3e} cells ({:.3e} m × {:.3e} m at {} m), more than mapping.max_map_cells = {} \
@@ -542,11 +558,17 @@ mod tests {
             .unwrap_err();
         assert!(e.cells > config.max_map_cells as f64);
         assert_eq!(grid, before);
-        assert!(
-            grid.integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config)
-                .is_err()
-        );
         let pose = Rigid2::from_xy_yaw(1e9, 0.0, 0.0);
+        let e_nan = grid
+            .integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config)
+            .unwrap_err();
+        assert!(
+            e_nan
+                .at_scan(3, &pose)
+                .to_string()
+                .contains("not a finite number")
+        );
+        assert_eq!(grid, before);
         let message = e.at_scan(7, &pose).to_string();
         assert!(
             message.starts_with("scan 7 at pose x = 1000000000 m")
