@@ -25,7 +25,7 @@ LAYERS = {
     "matching": 3, "graph": 3,
     "loop_closing": 4, "maps": 4,
     "eval": 5, "outputs": 5, "sim": 5,
-    "config": 6, "pipeline": 6,
+    "config": 6, "validate": 6, "pipeline": 6,
     "cli": 7, "lib": 8, "main": 8,
 }
 
