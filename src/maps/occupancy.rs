@@ -88,6 +88,11 @@ pub struct MappingConfig {
     pub min_rotation_rad: f64,
     /// Empty border (m) added whenever the grid grows.
     pub growth_margin_m: f64,
+    /// Readings longer than this (m) mark no wall and clear free space only up to this
+    /// length (Cartographer's 2D default is 30 m too): the grid then grows with the area the
+    /// robot saw closely, not with the bounding box of its longest rays (a 241-scan log with
+    /// 80 m readings grew a 180 m × 210 m grid, 590 MB). 0 = no limit.
+    pub max_range_m: f64,
     /// After mapping, an occupied cell with fewer beam endpoints than this fraction of its
     /// busiest 8-neighbour becomes unknown: range noise scatters a few endpoints behind a wall
     /// where no beam clears them (see `OccupancyGrid::suppress_spill`), and a pass whose pose
@@ -114,6 +119,7 @@ impl Default for MappingConfig {
             min_translation_m: 0.1,
             min_rotation_rad: 0.05,
             growth_margin_m: 5.0,
+            max_range_m: 30.0,
             spill_min_hit_fraction: 0.5,
             max_map_cells: 1 << 27,
         }
@@ -273,9 +279,22 @@ impl OccupancyGrid {
                 max_cells: config.max_map_cells,
             });
         }
+        // A reading beyond the range limit becomes a free ray of the limit's length.
+        let limit_m = config.max_range_m;
+        let clip = |p: &[f64; 2]| -> ([f64; 2], bool) {
+            let (dx, dy) = (p[0] - sensor_world[0], p[1] - sensor_world[1]);
+            let range_m = dx.hypot(dy);
+            if limit_m > 0.0 && range_m > limit_m {
+                let k = limit_m / range_m;
+                ([sensor_world[0] + k * dx, sensor_world[1] + k * dy], false)
+            } else {
+                (*p, true)
+            }
+        };
         let mut min = sensor_world;
         let mut max = sensor_world;
         for p in endpoints_world {
+            let (p, _) = clip(p);
             min = [min[0].min(p[0]), min[1].min(p[1])];
             max = [max[0].max(p[0]), max[1].max(p[1])];
         }
@@ -285,14 +304,21 @@ impl OccupancyGrid {
         let (hit, miss) = (config.log_odds_hit as f32, config.log_odds_miss as f32);
         let (lo, hi) = (config.log_odds_min as f32, config.log_odds_max as f32);
         for p in endpoints_world {
+            let (p, is_hit) = clip(p);
             let (ec, er) = self.cell_index(p[0], p[1]);
             let cells = &mut self.log_odds;
             super::bresenham::for_each_cell(sc, sr, ec, er, |c, r| {
                 let l = &mut cells[r as usize * width + c as usize];
-                let delta = if c == ec && r == er { hit } else { miss };
+                let delta = if is_hit && c == ec && r == er {
+                    hit
+                } else {
+                    miss
+                };
                 *l = (*l + delta).clamp(lo, hi);
             });
-            self.hits[er as usize * width + ec as usize] += 1;
+            if is_hit {
+                self.hits[er as usize * width + ec as usize] += 1;
+            }
         }
         Ok(())
     }
@@ -503,6 +529,29 @@ mod tests {
     }
 
     #[test]
+    fn a_reading_beyond_the_range_limit_clears_free_space_only_up_to_it() {
+        let config = MappingConfig {
+            growth_margin_m: 0.5,
+            max_range_m: 10.0,
+            ..MappingConfig::default()
+        };
+        let mut grid = OccupancyGrid::new(&config);
+        grid.integrate_scan([0.0, 0.0], &[[80.0, 0.0], [2.0, 1.0]], &config)
+            .unwrap();
+        // The grid covers 10 m of the long ray plus the margin, not 80 m.
+        let extent_m = grid.width as f64 * config.resolution_m;
+        assert!(extent_m < 11.5, "{extent_m} m");
+        let state_at = |x: f64, y: f64| {
+            let (c, r) = grid.cell_of(x, y).unwrap();
+            grid.state(c, r)
+        };
+        assert_eq!(state_at(5.0, 0.0), CellState::Free);
+        assert_eq!(state_at(9.9, 0.0), CellState::Free);
+        assert_eq!(state_at(2.0, 1.0), CellState::Occupied);
+        assert_eq!(grid.hits.iter().sum::<u32>(), 1);
+    }
+
+    #[test]
     fn growing_keeps_cells_in_place() {
         let config = MappingConfig {
             growth_margin_m: 0.5,
@@ -552,9 +601,10 @@ mod tests {
         grid.integrate_scan([0.0, 0.0], &[[2.0, 0.0]], &config)
             .unwrap();
         let before = grid.clone();
-        // One corrupt endpoint 1e9 m away would need ~4e13 cells.
+        // One corrupt pose 1e9 m away would need ~4e13 cells (a reading that long from a
+        // sane pose is cut at max_range_m instead).
         let e = grid
-            .integrate_scan([0.0, 0.0], &[[1e9, 0.0]], &config)
+            .integrate_scan([1e9, 0.0], &[[1e9 + 2.0, 0.0]], &config)
             .unwrap_err();
         assert!(e.cells > config.max_map_cells as f64);
         assert_eq!(grid, before);
