@@ -61,6 +61,7 @@ impl Config {
         section(&mut out, "odometry", &self.odometry);
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
+        section(&mut out, "matching.correlative", &self.matching.correlative);
         section(&mut out, "prediction", &self.prediction);
         loop_closure_sections(&mut out, "loop_closure", &self.loop_closure);
         section(&mut out, "mapping", &self.mapping);
@@ -70,6 +71,11 @@ impl Config {
         section(&mut out, "kitti", kitti);
         section(&mut out, "kitti.registration", &kitti.registration);
         section::<IcpParams>(&mut out, "kitti.registration.icp", &kitti.registration.icp);
+        section(
+            &mut out,
+            "kitti.registration.correlative",
+            &kitti.registration.correlative,
+        );
         section(&mut out, "kitti.bev", &kitti.bev);
         loop_closure_sections(&mut out, "kitti.loop_closure", &kitti.loop_closure);
         out

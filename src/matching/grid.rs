@@ -52,6 +52,11 @@ impl<const D: usize> DenseGrid<D> {
         self.points.is_empty()
     }
 
+    /// Every point, in insertion order.
+    pub fn points(&self) -> &[Point<D>] {
+        &self.points
+    }
+
     /// Removes every point (keeps the allocation and the bounds).
     pub fn clear(&mut self) {
         self.head.fill(NONE);

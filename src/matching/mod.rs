@@ -2,6 +2,7 @@
 //! the ICP warm-up clouds and KITTI.
 
 pub mod adaptive;
+pub mod correlative;
 pub mod grid;
 pub mod icp;
 pub mod kabsch;
@@ -10,6 +11,7 @@ pub mod scan_to_map;
 pub mod voxel;
 
 pub use adaptive::AdaptiveThreshold;
+pub use correlative::CorrelativeParams;
 pub use icp::{IcpParams, IcpResult, KdTarget, NearestNeighbours, RobustKernel, align};
 pub use motion::{ConstantVelocity, OdometryCalibration, OdometryCorrection, PredictionConfig};
 pub use scan_to_map::{Registered, ScanToMap, ScanToMapParams};

@@ -4,6 +4,7 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
+use crate::matching::correlative::{self, CorrelativeParams, LikelihoodField, Pose2};
 use crate::matching::grid::DenseGrid;
 use crate::matching::icp::{
     IcpParams, IcpResult, KdTarget, NearestNeighbours, TranslationPrior, align_with_prior,
@@ -53,6 +54,8 @@ pub struct ScanToMapParams {
     pub retry_yaw_step_rad: f64,
     /// Retry seeds on each side of the prediction.
     pub retry_yaw_steps: usize,
+    /// The correlative seed search (2D), which replaces the yaw retries when enabled.
+    pub correlative: CorrelativeParams,
     /// Correspondence gate (m) before the adaptive threshold has data.
     pub initial_threshold_m: f64,
     /// Smallest gate the adaptive threshold may return (m).
@@ -106,6 +109,7 @@ impl Default for ScanToMapParams {
             retry_inlier_fraction: 0.9,
             retry_yaw_step_rad: 0.04,
             retry_yaw_steps: 3,
+            correlative: CorrelativeParams::default(),
             initial_threshold_m: 0.5,
             min_threshold_m: 0.1,
             max_threshold_m: 0.0,
@@ -265,22 +269,33 @@ impl<const D: usize> ScanToMap<D> {
             weight: self.params.translation_prior_weight,
         };
         let mut result = self.align_from(source, target, predicted, &prior, &icp_params);
-        if result.inlier_fraction < self.params.retry_inlier_fraction {
-            for k in 1..=self.params.retry_yaw_steps {
-                for sign in [-1.0, 1.0] {
-                    let yaw = sign * k as f64 * self.params.retry_yaw_step_rad;
-                    let seed = predicted.compose(&yaw_rotation(yaw));
-                    let candidate = self.align_from(source, target, &seed, &prior, &icp_params);
-                    if candidate.inlier_fraction > result.inlier_fraction {
-                        result = candidate;
-                    }
+        let poor_fit = result.inlier_fraction < self.params.retry_inlier_fraction;
+        let mut allowed_m = self.params.max_correction_m;
+        let mut allowed_rad = self.params.max_correction_rad;
+        if D == 2 && self.params.correlative.enabled {
+            if poor_fit || self.moved_far(predicted) {
+                let c = &self.params.correlative;
+                if let Some(better) = self.correlative_candidate(
+                    source,
+                    target,
+                    predicted,
+                    &prior,
+                    &icp_params,
+                    &result,
+                ) {
+                    result = better;
+                    // The search looked this far, so a result this far is no surprise.
+                    allowed_m = allowed_m.max(c.window_m * std::f64::consts::SQRT_2);
+                    allowed_rad = allowed_rad.max(c.window_rad);
                 }
             }
+        } else if poor_fit {
+            result = self.retry_yaw_seeds(source, target, predicted, &prior, &icp_params, result);
         }
         let correction = predicted.between(&result.transform);
         let plausible = result.inlier_fraction >= self.params.min_inlier_fraction
-            && correction.translation.norm() <= self.params.max_correction_m
-            && correction.rotation_angle() <= self.params.max_correction_rad;
+            && correction.translation.norm() <= allowed_m
+            && correction.rotation_angle() <= allowed_rad;
         Registered {
             pose: if plausible {
                 result.transform
@@ -290,6 +305,74 @@ impl<const D: usize> ScanToMap<D> {
             icp: Some(result),
             fallback: !plausible,
         }
+    }
+
+    /// True when the prediction moved at least the correlative trigger since the last
+    /// registered scan.
+    fn moved_far(&self, predicted: &Rigid<D>) -> bool {
+        let c = &self.params.correlative;
+        self.last_registered.as_ref().is_some_and(|last| {
+            let moved = last.between(predicted);
+            moved.translation.norm() >= c.trigger_translation_m
+                || moved.rotation_angle() >= c.trigger_rotation_rad
+        })
+    }
+
+    /// ICP from the correlative search's best pose; returned when it fits the likelihood field
+    /// better than `current` (the fit from the prediction), None otherwise.
+    fn correlative_candidate<T: NearestNeighbours<D> + Sync>(
+        &self,
+        source: &[Point<D>],
+        target: &T,
+        predicted: &Rigid<D>,
+        prior: &TranslationPrior<D>,
+        icp_params: &IcpParams,
+        current: &IcpResult<D>,
+    ) -> Option<IcpResult<D>> {
+        let c = &self.params.correlative;
+        let points: Vec<[f64; 2]> = source.iter().map(|p| [p[0], p[1]]).collect();
+        let centre = pose2_of(predicted);
+        let field = self.likelihood_field(&points, &centre);
+        let found = correlative::search(&field, &points, &centre, c)?;
+        let seed = rigid_of(&found.pose);
+        let candidate = self.align_from(source, target, &seed, prior, icp_params);
+        let score = |r: &IcpResult<D>| field.score(&points, &pose2_of(&r.transform));
+        (score(&candidate) > score(current)).then_some(candidate)
+    }
+
+    /// The likelihood field of the local map around `centre` for a search of `points`.
+    fn likelihood_field(&self, points: &[[f64; 2]], centre: &Pose2) -> LikelihoodField {
+        let c = &self.params.correlative;
+        if self.params.neighbour_search == NeighbourSearch::DenseGrid {
+            let map = self.grid.points().iter().map(|p| [p[0], p[1]]);
+            correlative::field_for_search(map, points, centre, c)
+        } else {
+            let map = self.map.points();
+            correlative::field_for_search(map.iter().map(|p| [p[0], p[1]]), points, centre, c)
+        }
+    }
+
+    /// ICP again from seeds turned by ±k·`retry_yaw_step_rad`; the fit with the most inliers.
+    fn retry_yaw_seeds<T: NearestNeighbours<D> + Sync>(
+        &self,
+        source: &[Point<D>],
+        target: &T,
+        predicted: &Rigid<D>,
+        prior: &TranslationPrior<D>,
+        icp_params: &IcpParams,
+        mut result: IcpResult<D>,
+    ) -> IcpResult<D> {
+        for k in 1..=self.params.retry_yaw_steps {
+            for sign in [-1.0, 1.0] {
+                let yaw = sign * k as f64 * self.params.retry_yaw_step_rad;
+                let seed = predicted.compose(&yaw_rotation(yaw));
+                let candidate = self.align_from(source, target, &seed, prior, icp_params);
+                if candidate.inlier_fraction > result.inlier_fraction {
+                    result = candidate;
+                }
+            }
+        }
+        result
     }
 
     /// ICP from `seed` with the adaptive gate, then the optional narrow refinement.
@@ -436,6 +519,23 @@ impl<const D: usize> ScanToMap<D> {
     }
 }
 
+/// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
+fn pose2_of<const D: usize>(t: &Rigid<D>) -> Pose2 {
+    Pose2 {
+        x: t.translation[0],
+        y: t.translation[1],
+        yaw: t.rotation[(1, 0)].atan2(t.rotation[(0, 0)]),
+    }
+}
+
+/// A planar pose as a transform (only meaningful for D = 2).
+fn rigid_of<const D: usize>(p: &Pose2) -> Rigid<D> {
+    let mut t = yaw_rotation::<D>(p.yaw);
+    t.translation[0] = p.x;
+    t.translation[1] = p.y;
+    t
+}
+
 /// A rotation by `yaw` (rad) in the plane of the first two axes (about z in 3D).
 fn yaw_rotation<const D: usize>(yaw: f64) -> Rigid<D> {
     let mut t = Rigid::<D>::identity();
@@ -473,5 +573,76 @@ impl<const D: usize> NearestNeighbours<D> for TwoTierTarget<D> {
             (Some(a), Some(b)) => Some((a.0, a.1, a.2.min(b.1))),
             (a, b) => a.or(b),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 6 m × 4 m room with a box in it, as points every 2 cm (world frame).
+    fn room() -> Vec<Point<2>> {
+        let mut pts = Vec::new();
+        let mut wall = |a: [f64; 2], b: [f64; 2]| {
+            let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
+            for i in 0..=n {
+                let t = i as f64 / n as f64;
+                pts.push(Point::<2>::new(
+                    a[0] + t * (b[0] - a[0]),
+                    a[1] + t * (b[1] - a[1]),
+                ));
+            }
+        };
+        wall([0.0, 0.0], [6.0, 0.0]);
+        wall([6.0, 0.0], [6.0, 4.0]);
+        wall([6.0, 4.0], [0.0, 4.0]);
+        wall([0.0, 4.0], [0.0, 0.0]);
+        wall([2.0, 1.0], [2.8, 1.0]);
+        wall([2.8, 1.0], [2.8, 1.5]);
+        pts
+    }
+
+    fn pose(x: f64, y: f64, yaw: f64) -> Rigid<2> {
+        rigid_of(&Pose2 { x, y, yaw })
+    }
+
+    /// The room in the frame of a sensor at `at`.
+    fn scan_at(at: &Rigid<2>) -> Vec<Point<2>> {
+        let inv = at.inverse();
+        room().iter().map(|p| inv.transform_point(p)).collect()
+    }
+
+    /// Registers the room from (3, 2, 0), then from `truth` with the prediction `predicted`.
+    fn second_scan(
+        params: ScanToMapParams,
+        truth: &Rigid<2>,
+        predicted: &Rigid<2>,
+    ) -> Registered<2> {
+        let mut matcher = ScanToMap::<2>::new(params);
+        let first = pose(3.0, 2.0, 0.0);
+        matcher.register(&scan_at(&first), &first);
+        matcher.register(&scan_at(truth), predicted)
+    }
+
+    #[test]
+    fn correlative_seed_recovers_a_prediction_off_by_half_a_metre_and_fifteen_degrees() {
+        let truth = pose(3.4, 2.3, 0.1);
+        let predicted = truth.compose(&pose(-0.45, 0.35, -0.26));
+        let r = second_scan(ScanToMapParams::default(), &truth, &predicted);
+        let error = truth.between(&r.pose);
+        assert!(!r.fallback);
+        assert!(error.translation.norm() < 0.02, "{error:?}");
+        assert!(error.rotation_angle() < 0.01, "{error:?}");
+    }
+
+    #[test]
+    fn correlative_search_leaves_a_good_prediction_alone() {
+        let truth = pose(3.4, 2.3, 0.1);
+        let params = ScanToMapParams::default();
+        let with = second_scan(params, &truth, &truth);
+        let error = truth.between(&with.pose);
+        assert!(!with.fallback);
+        assert!(error.translation.norm() < 1e-3, "{error:?}");
+        assert!(error.rotation_angle() < 1e-3, "{error:?}");
     }
 }

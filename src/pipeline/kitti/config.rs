@@ -5,7 +5,9 @@ use crate::dataset::kitti::KITTI_VERTICAL_ANGLE_OFFSET_DEG;
 
 use crate::loop_closing::LoopClosureConfig;
 use crate::maps::bev::BevParams;
-use crate::matching::{IcpParams, NeighbourSearch, RobustKernel, ScanToMapParams};
+use crate::matching::{
+    CorrelativeParams, IcpParams, NeighbourSearch, RobustKernel, ScanToMapParams,
+};
 use serde::{Deserialize, Serialize};
 
 /// KITTI odometry settings. Defaults follow KISS-ICP's KITTI configuration (max range 100 m,
@@ -68,6 +70,11 @@ impl Default for KittiConfig {
                 retry_inlier_fraction: 0.0,
                 retry_yaw_step_rad: 0.04,
                 retry_yaw_steps: 3,
+                // The correlative search is 2D only.
+                correlative: CorrelativeParams {
+                    enabled: false,
+                    ..CorrelativeParams::default()
+                },
                 // Our gate is 3σ: KISS-ICP's initial σ = 2 m.
                 initial_threshold_m: 3.0 * 2.0,
                 min_threshold_m: 0.0,

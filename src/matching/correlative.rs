@@ -1,0 +1,622 @@
+//! A 2D correlative scan matcher (Olson 2009; Cartographer's real-time correlative matcher):
+//! an exhaustive search over a window of poses around a prediction, each scored by how well
+//! the scan's points land on a likelihood field of the local map. It does not need a good seed,
+//! only one whose error lies inside the window, so it seeds ICP when the prediction is doubted.
+//!
+//! The field is built per search over the square the scan can reach (an exact Euclidean
+//! distance transform of the map's cells, turned into a Gaussian likelihood), plus a coarse
+//! level holding the maximum of every `coarse_cells`² block of fine cells. The search scores
+//! every angle at the coarse translation step, then refines the best coarse candidates
+//! cell by cell (branch and bound: a coarse score bounds every fine score below it), so the
+//! answer is the exact best cell of the whole window.
+
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the correlative seed search (`[matching.correlative]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct CorrelativeParams {
+    /// Seed ICP from a correlative search (2D only) when the first fit is poor (fewer inliers
+    /// than `matching.retry_inlier_fraction`; it then replaces the yaw retries) or the
+    /// prediction moved far since the last registered scan.
+    pub enabled: bool,
+    /// "Moved far": at least this far (m) since the last registered scan ...
+    pub trigger_translation_m: f64,
+    /// ... or turned at least this much (rad). Odometry errors grow with the motion, and a seed
+    /// outside ICP's basin converges to a wrong one.
+    pub trigger_rotation_rad: f64,
+    /// Half-width (m) of the translation window around the prediction, per axis.
+    pub window_m: f64,
+    /// Half-width (rad) of the rotation window around the prediction.
+    pub window_rad: f64,
+    /// Angle step (rad) of the search; ICP refines what lies between.
+    pub angular_step_rad: f64,
+    /// Cell size (m) of the likelihood field, the translation step of the search.
+    pub cell_m: f64,
+    /// Fine cells per coarse cell along each axis (the coarse translation step).
+    pub coarse_cells: usize,
+    /// Width σ (m) of the Gaussian likelihood around each map point.
+    pub sigma_m: f64,
+    /// Scan points farther than this (m) from the sensor are not scored (bounds the field).
+    pub max_range_m: f64,
+    /// Penalty on the distance from the prediction: a score is multiplied by
+    /// 1 − penalty · ((d / window_m)² + (Δθ / window_rad)²) / 2, so among equal fits (a
+    /// corridor) the one nearest the prediction wins.
+    pub prior_penalty: f64,
+}
+
+impl Default for CorrelativeParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            trigger_translation_m: 0.25,
+            trigger_rotation_rad: 0.15,
+            window_m: 1.0,
+            window_rad: 0.35,
+            angular_step_rad: 0.01,
+            cell_m: 0.05,
+            coarse_cells: 4,
+            sigma_m: 0.1,
+            max_range_m: 15.0,
+            prior_penalty: 0.1,
+        }
+    }
+}
+
+/// A planar pose: world point = R(yaw) · p + (x, y).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose2 {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+}
+
+/// The outcome of a search: the best pose and its (penalised) mean likelihood in [0, 1].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CorrelativeMatch {
+    pub pose: Pose2,
+    pub score: f64,
+}
+
+/// The likelihood field of a map over a square region, fine and coarse.
+pub struct LikelihoodField {
+    cell_m: f64,
+    /// World coordinates (m) of the corner of cell (0, 0).
+    origin: [f64; 2],
+    width: usize,
+    height: usize,
+    /// Mean likelihood per fine cell, row-major (y · width + x).
+    fine: Vec<f32>,
+    /// coarse[x, y] = max of fine over [x, x + k) × [y, y + k) (k = `coarse_cells`).
+    coarse: Vec<f32>,
+    coarse_cells: usize,
+}
+
+impl LikelihoodField {
+    /// The field of `map_points` (world, m) over the square of half-width `half_m` (m)
+    /// around `centre`.
+    pub fn new(
+        map_points: impl Iterator<Item = [f64; 2]>,
+        centre: [f64; 2],
+        half_m: f64,
+        params: &CorrelativeParams,
+    ) -> Self {
+        let cell_m = params.cell_m;
+        let n = (2.0 * half_m / cell_m).ceil() as usize + 1;
+        let origin = [centre[0] - half_m, centre[1] - half_m];
+        let mut field = Self {
+            cell_m,
+            origin,
+            width: n,
+            height: n,
+            fine: Vec::new(),
+            coarse: Vec::new(),
+            coarse_cells: params.coarse_cells.max(1),
+        };
+        let mut occupied = vec![false; n * n];
+        for p in map_points {
+            if let Some(i) = field.cell_of(p) {
+                occupied[i] = true;
+            }
+        }
+        let d2 = squared_distance_transform(&occupied, n, n);
+        field.fine = likelihood_of(&d2, cell_m, params.sigma_m);
+        field.coarse = block_max(&field.fine, n, n, field.coarse_cells);
+        field
+    }
+
+    /// Index of the fine cell holding world point `p`, if inside.
+    fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
+        let (cx, cy) = self.cell_coords(p);
+        self.index(cx, cy)
+    }
+
+    fn cell_coords(&self, p: [f64; 2]) -> (i64, i64) {
+        (
+            ((p[0] - self.origin[0]) / self.cell_m).floor() as i64,
+            ((p[1] - self.origin[1]) / self.cell_m).floor() as i64,
+        )
+    }
+
+    fn index(&self, cx: i64, cy: i64) -> Option<usize> {
+        (cx >= 0 && cy >= 0 && (cx as usize) < self.width && (cy as usize) < self.height)
+            .then(|| cy as usize * self.width + cx as usize)
+    }
+
+    /// Mean fine likelihood of `points_sensor` placed at `pose` (points outside count 0).
+    pub fn score(&self, points_sensor: &[[f64; 2]], pose: &Pose2) -> f64 {
+        if points_sensor.is_empty() {
+            return 0.0;
+        }
+        let (s, c) = pose.yaw.sin_cos();
+        let sum: f64 = points_sensor
+            .iter()
+            .map(|p| {
+                let w = [c * p[0] - s * p[1] + pose.x, s * p[0] + c * p[1] + pose.y];
+                self.cell_of(w).map_or(0.0, |i| self.fine[i] as f64)
+            })
+            .sum();
+        sum / points_sensor.len() as f64
+    }
+}
+
+/// The field a search around `predicted` needs: the square reached by every scan point within
+/// `max_range_m` at every pose of the window.
+pub fn field_for_search(
+    map_points: impl Iterator<Item = [f64; 2]>,
+    points_sensor: &[[f64; 2]],
+    predicted: &Pose2,
+    params: &CorrelativeParams,
+) -> LikelihoodField {
+    let reach = points_sensor
+        .iter()
+        .map(|p| p[0].hypot(p[1]))
+        .filter(|r| *r <= params.max_range_m)
+        .fold(0.0, f64::max);
+    let margin = (params.coarse_cells.max(1) + 2) as f64 * params.cell_m;
+    LikelihoodField::new(
+        map_points,
+        [predicted.x, predicted.y],
+        reach + params.window_m + margin,
+        params,
+    )
+}
+
+/// The best pose in the window around `predicted` (None without scan points in range).
+pub fn search(
+    field: &LikelihoodField,
+    points_sensor: &[[f64; 2]],
+    predicted: &Pose2,
+    params: &CorrelativeParams,
+) -> Option<CorrelativeMatch> {
+    let points: Vec<[f64; 2]> = points_sensor
+        .iter()
+        .filter(|p| p[0].hypot(p[1]) <= params.max_range_m)
+        .copied()
+        .collect();
+    if points.is_empty() || params.angular_step_rad <= 0.0 {
+        return None;
+    }
+    let window = Window::new(params, field.cell_m);
+    // Cells of the points at every angle, translated by the prediction.
+    let angles: Vec<Vec<(i64, i64)>> = (-window.angles..=window.angles)
+        .map(|a| {
+            let yaw = predicted.yaw + a as f64 * params.angular_step_rad;
+            rotated_cells(field, &points, predicted, yaw)
+        })
+        .collect();
+    let mut candidates = coarse_candidates(field, &angles, &window);
+    // Best bound first; equal bounds in index order (deterministic).
+    candidates.sort_by(|a, b| b.bound.total_cmp(&a.bound).then(a.order.cmp(&b.order)));
+    let mut best: Option<(f64, i64, i64, i64)> = None;
+    for cand in &candidates {
+        if best.is_some_and(|b| cand.bound <= b.0) {
+            break;
+        }
+        let cells = &angles[(cand.angle + window.angles) as usize];
+        for dy in window.block(cand.by) {
+            for dx in window.block(cand.bx) {
+                let s = fine_score(field, cells, dx, dy) * window.prior(cand.angle, dx, dy);
+                if best.is_none_or(|b| s > b.0) {
+                    best = Some((s, cand.angle, dx, dy));
+                }
+            }
+        }
+    }
+    let (score, a, dx, dy) = best?;
+    Some(CorrelativeMatch {
+        pose: Pose2 {
+            x: predicted.x + dx as f64 * field.cell_m,
+            y: predicted.y + dy as f64 * field.cell_m,
+            yaw: predicted.yaw + a as f64 * params.angular_step_rad,
+        },
+        score,
+    })
+}
+
+/// The search window in steps: angles −angles..=angles, cells −cells..=cells per axis.
+struct Window {
+    angles: i64,
+    cells: i64,
+    coarse: i64,
+    penalty: f64,
+}
+
+impl Window {
+    fn new(params: &CorrelativeParams, cell_m: f64) -> Self {
+        Self {
+            angles: (params.window_rad / params.angular_step_rad).round() as i64,
+            cells: (params.window_m / cell_m).round() as i64,
+            coarse: params.coarse_cells.max(1) as i64,
+            penalty: params.prior_penalty,
+        }
+    }
+
+    /// Number of coarse blocks per axis.
+    fn blocks(&self) -> i64 {
+        (2 * self.cells + 1 + self.coarse - 1) / self.coarse
+    }
+
+    /// The fine offsets of coarse block `b`.
+    fn block(&self, b: i64) -> std::ops::Range<i64> {
+        let start = -self.cells + b * self.coarse;
+        start..(start + self.coarse).min(self.cells + 1)
+    }
+
+    /// The prior factor of an offset (angle steps, cells).
+    fn prior(&self, a: i64, dx: i64, dy: i64) -> f64 {
+        let t = match self.cells {
+            0 => 0.0,
+            n => (dx * dx + dy * dy) as f64 / (n * n) as f64,
+        };
+        let r = match self.angles {
+            0 => 0.0,
+            n => (a * a) as f64 / (n * n) as f64,
+        };
+        1.0 - self.penalty * (t + r) / 2.0
+    }
+
+    /// The largest prior factor in block (bx, by): its offset nearest the centre.
+    fn block_prior(&self, a: i64, bx: i64, by: i64) -> f64 {
+        let nearest = |r: std::ops::Range<i64>| {
+            if r.start <= 0 && r.end > 0 {
+                0
+            } else if r.start > 0 {
+                r.start
+            } else {
+                r.end - 1
+            }
+        };
+        self.prior(a, nearest(self.block(bx)), nearest(self.block(by)))
+    }
+}
+
+/// One coarse cell of the search: an upper bound on the scores of its fine offsets.
+struct Candidate {
+    bound: f64,
+    order: usize,
+    angle: i64,
+    bx: i64,
+    by: i64,
+}
+
+fn coarse_candidates(
+    field: &LikelihoodField,
+    angles: &[Vec<(i64, i64)>],
+    window: &Window,
+) -> Vec<Candidate> {
+    let blocks = window.blocks();
+    let mut out = Vec::with_capacity(angles.len() * (blocks * blocks) as usize);
+    for (ai, cells) in angles.iter().enumerate() {
+        let angle = ai as i64 - window.angles;
+        for by in 0..blocks {
+            for bx in 0..blocks {
+                let (dx, dy) = (window.block(bx).start, window.block(by).start);
+                let bound = coarse_score(field, cells, dx, dy) * window.block_prior(angle, bx, by);
+                out.push(Candidate {
+                    bound,
+                    order: out.len(),
+                    angle,
+                    bx,
+                    by,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Fine cells of `points` rotated to `yaw` about the sensor and moved to the prediction.
+fn rotated_cells(
+    field: &LikelihoodField,
+    points: &[[f64; 2]],
+    predicted: &Pose2,
+    yaw: f64,
+) -> Vec<(i64, i64)> {
+    let (s, c) = yaw.sin_cos();
+    points
+        .iter()
+        .map(|p| {
+            field.cell_coords([
+                c * p[0] - s * p[1] + predicted.x,
+                s * p[0] + c * p[1] + predicted.y,
+            ])
+        })
+        .collect()
+}
+
+fn fine_score(field: &LikelihoodField, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
+    mean_over(field, &field.fine, cells, dx, dy)
+}
+
+fn coarse_score(field: &LikelihoodField, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
+    mean_over(field, &field.coarse, cells, dx, dy)
+}
+
+fn mean_over(
+    field: &LikelihoodField,
+    values: &[f32],
+    cells: &[(i64, i64)],
+    dx: i64,
+    dy: i64,
+) -> f64 {
+    let sum: f32 = cells
+        .iter()
+        .map(|&(cx, cy)| field.index(cx + dx, cy + dy).map_or(0.0, |i| values[i]))
+        .sum();
+    sum as f64 / cells.len() as f64
+}
+
+/// Squared distance (cells²) from every cell to the nearest occupied one: Felzenszwalb and
+/// Huttenlocher's exact separable transform, columns then rows. Cells with no occupied cell
+/// at all get a huge value.
+fn squared_distance_transform(occupied: &[bool], width: usize, height: usize) -> Vec<f64> {
+    const FAR: f64 = 1e12;
+    let mut grid: Vec<f64> = occupied
+        .iter()
+        .map(|&o| if o { 0.0 } else { FAR })
+        .collect();
+    let n = width.max(height);
+    let (mut line, mut out) = (vec![0.0; n], vec![0.0; n]);
+    let (mut v, mut z) = (vec![0usize; n], vec![0.0; n + 1]);
+    for x in 0..width {
+        for y in 0..height {
+            line[y] = grid[y * width + x];
+        }
+        distance_1d(&line[..height], &mut out[..height], &mut v, &mut z);
+        for y in 0..height {
+            grid[y * width + x] = out[y];
+        }
+    }
+    for y in 0..height {
+        let row = &mut grid[y * width..(y + 1) * width];
+        line[..width].copy_from_slice(row);
+        distance_1d(&line[..width], &mut out[..width], &mut v, &mut z);
+        row.copy_from_slice(&out[..width]);
+    }
+    grid
+}
+
+/// The 1D squared distance transform of `f` (lower envelope of parabolas) into `d`.
+fn distance_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        let qf = q as f64;
+        // z[0] = −∞ ends the loop: every s is finite, as f is.
+        let mut s;
+        loop {
+            let p = v[k] as f64;
+            s = ((f[q] + qf * qf) - (f[v[k]] + p * p)) / (2.0 * qf - 2.0 * p);
+            if s > z[k] {
+                break;
+            }
+            k -= 1;
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for (q, dq) in d.iter_mut().enumerate() {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k] as f64;
+        *dq = (q as f64 - p) * (q as f64 - p) + f[v[k]];
+    }
+}
+
+/// exp(−d² / 2σ²) per cell, 0 beyond 3σ.
+fn likelihood_of(d2_cells: &[f64], cell_m: f64, sigma_m: f64) -> Vec<f32> {
+    let cutoff = (3.0 * sigma_m / cell_m).powi(2);
+    let scale = cell_m * cell_m / (2.0 * sigma_m * sigma_m);
+    // d² is an integer number of cells² up to the cutoff: one exp per value.
+    let table: Vec<f32> = (0..=cutoff.floor() as usize)
+        .map(|i| (-(i as f64) * scale).exp() as f32)
+        .collect();
+    d2_cells
+        .iter()
+        .map(|&d2| if d2 > cutoff { 0.0 } else { table[d2 as usize] })
+        .collect()
+}
+
+/// out[x, y] = max of `values` over [x, x + k) × [y, y + k) (clipped at the edges).
+fn block_max(values: &[f32], width: usize, height: usize, k: usize) -> Vec<f32> {
+    let mut rows = vec![0.0f32; values.len()];
+    for y in 0..height {
+        let row = &values[y * width..(y + 1) * width];
+        for x in 0..width {
+            rows[y * width + x] = row[x..(x + k).min(width)]
+                .iter()
+                .fold(0.0, |m, &v| m.max(v));
+        }
+    }
+    let mut out = vec![0.0f32; values.len()];
+    for y in 0..height {
+        for x in 0..width {
+            out[y * width + x] = (y..(y + k).min(height))
+                .map(|yy| rows[yy * width + x])
+                .fold(0.0, f32::max);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An L-shaped room corner plus a pillar: walls along x = 0 and y = 0 (2 cm spacing) and a
+    /// short wall at x = 3, so every offset is observable.
+    fn room() -> Vec<[f64; 2]> {
+        let mut pts = Vec::new();
+        for i in 0..250 {
+            let t = i as f64 * 0.02;
+            pts.push([t, 0.0]);
+            pts.push([0.0, t]);
+            if t < 1.5 {
+                pts.push([3.0, 1.0 + t]);
+            }
+        }
+        pts
+    }
+
+    /// The room as seen from `pose`: the map points in that sensor frame.
+    fn scan_from(pose: &Pose2, map: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let (s, c) = pose.yaw.sin_cos();
+        map.iter()
+            .step_by(3)
+            .map(|p| {
+                let (dx, dy) = (p[0] - pose.x, p[1] - pose.y);
+                [c * dx + s * dy, -s * dx + c * dy]
+            })
+            .collect()
+    }
+
+    fn params() -> CorrelativeParams {
+        CorrelativeParams {
+            prior_penalty: 0.05,
+            ..CorrelativeParams::default()
+        }
+    }
+
+    fn run(truth: &Pose2, predicted: &Pose2) -> CorrelativeMatch {
+        let map = room();
+        let scan = scan_from(truth, &map);
+        let p = params();
+        let field = field_for_search(map.iter().copied(), &scan, predicted, &p);
+        search(&field, &scan, predicted, &p).unwrap()
+    }
+
+    #[test]
+    fn finds_a_known_offset_within_one_cell_and_one_step() {
+        let truth = Pose2 {
+            x: 1.5,
+            y: 2.0,
+            yaw: 0.3,
+        };
+        let predicted = Pose2 {
+            x: 1.5 - 0.62,
+            y: 2.0 + 0.41,
+            yaw: 0.3 - 0.17,
+        };
+        let m = run(&truth, &predicted);
+        let p = params();
+        assert!((m.pose.x - truth.x).abs() <= p.cell_m, "{m:?}");
+        assert!((m.pose.y - truth.y).abs() <= p.cell_m, "{m:?}");
+        assert!(
+            (m.pose.yaw - truth.yaw).abs() <= p.angular_step_rad,
+            "{m:?}"
+        );
+        assert!(m.score > 0.8, "{m:?}");
+    }
+
+    #[test]
+    fn returns_the_prediction_when_the_truth_is_at_the_centre() {
+        let truth = Pose2 {
+            x: 1.2,
+            y: 1.7,
+            yaw: -0.4,
+        };
+        let m = run(&truth, &truth);
+        assert_eq!(m.pose, truth);
+    }
+
+    #[test]
+    fn branch_and_bound_equals_brute_force() {
+        let map = room();
+        let truth = Pose2 {
+            x: 1.0,
+            y: 1.0,
+            yaw: 0.1,
+        };
+        let predicted = Pose2 {
+            x: 1.3,
+            y: 0.8,
+            yaw: 0.0,
+        };
+        let scan = scan_from(&truth, &map);
+        let p = CorrelativeParams {
+            window_m: 0.4,
+            window_rad: 0.15,
+            angular_step_rad: 0.05,
+            ..params()
+        };
+        let field = field_for_search(map.iter().copied(), &scan, &predicted, &p);
+        let m = search(&field, &scan, &predicted, &p).unwrap();
+        let w = Window::new(&p, p.cell_m);
+        let mut best = f64::MIN;
+        for a in -w.angles..=w.angles {
+            let yaw = predicted.yaw + a as f64 * p.angular_step_rad;
+            let cells = rotated_cells(&field, &scan, &predicted, yaw);
+            for dy in -w.cells..=w.cells {
+                for dx in -w.cells..=w.cells {
+                    best = best.max(fine_score(&field, &cells, dx, dy) * w.prior(a, dx, dy));
+                }
+            }
+        }
+        assert_eq!(m.score, best);
+    }
+
+    #[test]
+    fn distance_transform_is_exact() {
+        let (w, h) = (7, 5);
+        let mut occ = vec![false; w * h];
+        occ[2 * w + 3] = true;
+        occ[4 * w] = true;
+        let d2 = squared_distance_transform(&occ, w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let a = (x as f64 - 3.0).powi(2) + (y as f64 - 2.0).powi(2);
+                let b = (x as f64).powi(2) + (y as f64 - 4.0).powi(2);
+                assert_eq!(d2[y * w + x], a.min(b), "({x}, {y})");
+            }
+        }
+    }
+
+    #[test]
+    fn block_max_bounds_its_block() {
+        let (w, h, k) = (5, 4, 2);
+        let v: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 11) as f32).collect();
+        let m = block_max(&v, w, h, k);
+        for y in 0..h {
+            for x in 0..w {
+                let mut want = 0.0f32;
+                for yy in y..(y + k).min(h) {
+                    for xx in x..(x + k).min(w) {
+                        want = want.max(v[yy * w + xx]);
+                    }
+                }
+                assert_eq!(m[y * w + x], want);
+            }
+        }
+    }
+}
