@@ -16,15 +16,21 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
 #[serde(default, deny_unknown_fields)]
 pub struct CorrelativeParams {
-    /// Seed ICP from a correlative search (2D only) when the first fit is poor (fewer inliers
-    /// than `matching.retry_inlier_fraction`; it then replaces the yaw retries) or the
-    /// prediction moved far since the last registered scan.
+    /// Seed ICP from a correlative search (2D only) when the fit from the prediction (after
+    /// the yaw retries) is poor or implausible, or the prediction moved far since the last
+    /// registered scan; the ICP result from the search's pose replaces the first one when it
+    /// fits the local map's likelihood field better by `min_score_gain`.
     pub enabled: bool,
+    /// "Poor": the fit keeps fewer inliers than this fraction of the scan.
+    pub trigger_inlier_fraction: f64,
     /// "Moved far": at least this far (m) since the last registered scan ...
     pub trigger_translation_m: f64,
     /// ... or turned at least this much (rad). Odometry errors grow with the motion, and a seed
     /// outside ICP's basin converges to a wrong one.
     pub trigger_rotation_rad: f64,
+    /// Least gain in mean likelihood (0..1) for the searched fit to replace the first one: the
+    /// field is quantised to cells, so small differences are noise, not a better basin.
+    pub min_score_gain: f64,
     /// Half-width (m) of the translation window around the prediction, per axis.
     pub window_m: f64,
     /// Half-width (rad) of the rotation window around the prediction.
@@ -49,8 +55,10 @@ impl Default for CorrelativeParams {
     fn default() -> Self {
         Self {
             enabled: true,
+            trigger_inlier_fraction: 0.6,
             trigger_translation_m: 0.25,
             trigger_rotation_rad: 0.15,
+            min_score_gain: 0.05,
             window_m: 1.0,
             window_rad: 0.35,
             angular_step_rad: 0.01,

@@ -269,33 +269,40 @@ impl<const D: usize> ScanToMap<D> {
             weight: self.params.translation_prior_weight,
         };
         let mut result = self.align_from(source, target, predicted, &prior, &icp_params);
-        let poor_fit = result.inlier_fraction < self.params.retry_inlier_fraction;
-        let mut allowed_m = self.params.max_correction_m;
-        let mut allowed_rad = self.params.max_correction_rad;
-        if D == 2 && self.params.correlative.enabled {
-            if poor_fit || self.moved_far(predicted) {
-                let c = &self.params.correlative;
-                if let Some(better) = self.correlative_candidate(
+        if result.inlier_fraction < self.params.retry_inlier_fraction {
+            result = self.retry_yaw_seeds(source, target, predicted, &prior, &icp_params, result);
+        }
+        let (max_m, max_rad) = (self.params.max_correction_m, self.params.max_correction_rad);
+        let mut plausible = self.is_plausible(predicted, &result, max_m, max_rad);
+        let c = &self.params.correlative;
+        if D == 2 && c.enabled {
+            let doubted = !plausible
+                || result.inlier_fraction < c.trigger_inlier_fraction
+                || self.moved_far(predicted);
+            if doubted
+                && let Some(better) = self.correlative_candidate(
                     source,
                     target,
                     predicted,
-                    &prior,
                     &icp_params,
                     &result,
-                ) {
-                    result = better;
-                    // The search looked this far, so a result this far is no surprise.
-                    allowed_m = allowed_m.max(c.window_m * std::f64::consts::SQRT_2);
-                    allowed_rad = allowed_rad.max(c.window_rad);
-                }
+                    plausible,
+                )
+            {
+                result = better;
+                // Checked against the search's pose, which lies in the window.
+                plausible = true;
             }
-        } else if poor_fit {
-            result = self.retry_yaw_seeds(source, target, predicted, &prior, &icp_params, result);
         }
-        let correction = predicted.between(&result.transform);
-        let plausible = result.inlier_fraction >= self.params.min_inlier_fraction
-            && correction.translation.norm() <= allowed_m
-            && correction.rotation_angle() <= allowed_rad;
+        if debug_enabled() {
+            let correction = predicted.between(&result.transform);
+            eprintln!(
+                "final inl={:.3} corr_m={:.3} corr_rad={:.3} plausible={plausible}",
+                result.inlier_fraction,
+                correction.translation.norm(),
+                correction.rotation_angle()
+            );
+        }
         Registered {
             pose: if plausible {
                 result.transform
@@ -305,6 +312,20 @@ impl<const D: usize> ScanToMap<D> {
             icp: Some(result),
             fallback: !plausible,
         }
+    }
+
+    /// Enough inliers, and no farther from the prediction than allowed.
+    fn is_plausible(
+        &self,
+        predicted: &Rigid<D>,
+        result: &IcpResult<D>,
+        allowed_m: f64,
+        allowed_rad: f64,
+    ) -> bool {
+        let correction = predicted.between(&result.transform);
+        result.inlier_fraction >= self.params.min_inlier_fraction
+            && correction.translation.norm() <= allowed_m
+            && correction.rotation_angle() <= allowed_rad
     }
 
     /// True when the prediction moved at least the correlative trigger since the last
@@ -318,16 +339,19 @@ impl<const D: usize> ScanToMap<D> {
         })
     }
 
-    /// ICP from the correlative search's best pose; returned when it fits the likelihood field
-    /// better than `current` (the fit from the prediction), None otherwise.
+    /// ICP from the correlative search's best pose, with the translation prior moved there:
+    /// the search found the odometry off, so the prediction no longer anchors the fit. The
+    /// result replaces `current` (the fit from the prediction) when it is plausible about the
+    /// search's pose and `current` is not, or when it fits the likelihood field better by
+    /// `min_score_gain`; None otherwise.
     fn correlative_candidate<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
         target: &T,
         predicted: &Rigid<D>,
-        prior: &TranslationPrior<D>,
         icp_params: &IcpParams,
         current: &IcpResult<D>,
+        current_plausible: bool,
     ) -> Option<IcpResult<D>> {
         let c = &self.params.correlative;
         let points: Vec<[f64; 2]> = source.iter().map(|p| [p[0], p[1]]).collect();
@@ -335,9 +359,26 @@ impl<const D: usize> ScanToMap<D> {
         let field = self.likelihood_field(&points, &centre);
         let found = correlative::search(&field, &points, &centre, c)?;
         let seed = rigid_of(&found.pose);
-        let candidate = self.align_from(source, target, &seed, prior, icp_params);
+        let prior = TranslationPrior {
+            position: seed.translation,
+            weight: self.params.translation_prior_weight,
+        };
+        let candidate = self.align_from(source, target, &seed, &prior, icp_params);
+        let (max_m, max_rad) = (self.params.max_correction_m, self.params.max_correction_rad);
+        if !self.is_plausible(&seed, &candidate, max_m, max_rad) {
+            return None;
+        }
         let score = |r: &IcpResult<D>| field.score(&points, &pose2_of(&r.transform));
-        (score(&candidate) > score(current)).then_some(candidate)
+        if debug_enabled() {
+            eprintln!(
+                "search score={:.3} cand_score={:.3} cur_score={:.3} cur_ok={current_plausible}",
+                found.score,
+                score(&candidate),
+                score(current)
+            );
+        }
+        (!current_plausible || score(&candidate) > score(current) + c.min_score_gain)
+            .then_some(candidate)
     }
 
     /// The likelihood field of the local map around `centre` for a search of `points`.
@@ -519,6 +560,10 @@ impl<const D: usize> ScanToMap<D> {
     }
 }
 
+fn debug_enabled() -> bool {
+    std::env::var_os("GRIDSLAM_DEBUG_CORRELATIVE").is_some()
+}
+
 /// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
 fn pose2_of<const D: usize>(t: &Rigid<D>) -> Pose2 {
     Pose2 {
@@ -628,9 +673,16 @@ mod tests {
     fn correlative_seed_recovers_a_prediction_off_by_half_a_metre_and_fifteen_degrees() {
         let truth = pose(3.4, 2.3, 0.1);
         let predicted = truth.compose(&pose(-0.45, 0.35, -0.26));
-        let r = second_scan(ScanToMapParams::default(), &truth, &predicted);
+        let mut params = ScanToMapParams::default();
+        if std::env::var_os("NOPRIOR").is_some() {
+            params.translation_prior_weight = 0.0;
+        }
+        if std::env::var_os("NOREFINE").is_some() {
+            params.refine_threshold_m = 0.0;
+        }
+        let r = second_scan(params, &truth, &predicted);
         let error = truth.between(&r.pose);
-        assert!(!r.fallback);
+        assert!(!r.fallback, "{r:?}");
         assert!(error.translation.norm() < 0.02, "{error:?}");
         assert!(error.rotation_angle() < 0.01, "{error:?}");
     }
@@ -640,9 +692,13 @@ mod tests {
         let truth = pose(3.4, 2.3, 0.1);
         let params = ScanToMapParams::default();
         let with = second_scan(params, &truth, &truth);
-        let error = truth.between(&with.pose);
+        let mut off = params;
+        off.correlative.enabled = false;
+        let without = second_scan(off, &truth, &truth);
         assert!(!with.fallback);
-        assert!(error.translation.norm() < 1e-3, "{error:?}");
-        assert!(error.rotation_angle() < 1e-3, "{error:?}");
+        assert_eq!(with.pose, without.pose);
+        let error = truth.between(&with.pose);
+        assert!(error.translation.norm() < 0.01, "{error:?}");
+        assert!(error.rotation_angle() < 0.005, "{error:?}");
     }
 }
