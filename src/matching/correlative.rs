@@ -31,6 +31,9 @@ pub struct CorrelativeParams {
     /// Least gain in mean likelihood (0..1) for the searched fit to replace the first one: the
     /// field is quantised to cells, so small differences are noise, not a better basin.
     pub min_score_gain: f64,
+    /// Least mean likelihood (0..1) of the searched fit for it to be used at all: a fit that
+    /// explains fewer of the scan's points is more likely a wrong basin than a recovery.
+    pub min_score: f64,
     /// Half-width (m) of the translation window around the prediction, per axis.
     pub window_m: f64,
     /// Half-width (rad) of the rotation window around the prediction.
@@ -59,6 +62,7 @@ impl Default for CorrelativeParams {
             trigger_translation_m: 0.25,
             trigger_rotation_rad: 0.15,
             min_score_gain: 0.05,
+            min_score: 0.5,
             window_m: 1.0,
             window_rad: 0.35,
             angular_step_rad: 0.01,

@@ -140,6 +140,10 @@ pub struct Registered<const D: usize> {
     pub icp: Option<IcpResult<D>>,
     /// True when the ICP result was implausible and the prediction was kept instead.
     pub fallback: bool,
+    /// The correlative search ran for this scan ...
+    pub searched: bool,
+    /// ... and the fit from its pose was chosen.
+    pub seeded_by_search: bool,
 }
 
 pub struct ScanToMap<const D: usize> {
@@ -201,6 +205,8 @@ impl<const D: usize> ScanToMap<D> {
                     pose: *predicted,
                     icp: None,
                     fallback: false,
+                    searched: false,
+                    seeded_by_search: false,
                 };
             }
         }
@@ -220,6 +226,8 @@ impl<const D: usize> ScanToMap<D> {
             pose: *predicted,
             icp: None,
             fallback: false,
+            searched: false,
+            seeded_by_search: false,
         };
         let registered = match (self.params.neighbour_search, &self.target) {
             (NeighbourSearch::KdTree, Some(target)) => {
@@ -275,10 +283,12 @@ impl<const D: usize> ScanToMap<D> {
         let (max_m, max_rad) = (self.params.max_correction_m, self.params.max_correction_rad);
         let mut plausible = self.is_plausible(predicted, &result, max_m, max_rad);
         let c = &self.params.correlative;
+        let (mut searched, mut seeded_by_search) = (false, false);
         if D == 2 && c.enabled {
             let doubted = !plausible
                 || result.inlier_fraction < c.trigger_inlier_fraction
                 || self.moved_far(predicted);
+            searched = doubted;
             if doubted
                 && let Some(better) = self.correlative_candidate(
                     source,
@@ -292,16 +302,8 @@ impl<const D: usize> ScanToMap<D> {
                 result = better;
                 // Checked against the search's pose, which lies in the window.
                 plausible = true;
+                seeded_by_search = true;
             }
-        }
-        if debug_enabled() {
-            let correction = predicted.between(&result.transform);
-            eprintln!(
-                "final inl={:.3} corr_m={:.3} corr_rad={:.3} plausible={plausible}",
-                result.inlier_fraction,
-                correction.translation.norm(),
-                correction.rotation_angle()
-            );
         }
         Registered {
             pose: if plausible {
@@ -311,6 +313,8 @@ impl<const D: usize> ScanToMap<D> {
             },
             icp: Some(result),
             fallback: !plausible,
+            searched,
+            seeded_by_search,
         }
     }
 
@@ -369,15 +373,8 @@ impl<const D: usize> ScanToMap<D> {
             return None;
         }
         let score = |r: &IcpResult<D>| field.score(&points, &pose2_of(&r.transform));
-        if debug_enabled() {
-            eprintln!(
-                "search score={:.3} cand_score={:.3} cur_score={:.3} cur_ok={current_plausible}",
-                found.score,
-                score(&candidate),
-                score(current)
-            );
-        }
-        (!current_plausible || score(&candidate) > score(current) + c.min_score_gain)
+        let gain = score(&candidate) - score(current);
+        (score(&candidate) >= c.min_score && (!current_plausible || gain > c.min_score_gain))
             .then_some(candidate)
     }
 
@@ -560,10 +557,6 @@ impl<const D: usize> ScanToMap<D> {
     }
 }
 
-fn debug_enabled() -> bool {
-    std::env::var_os("GRIDSLAM_DEBUG_CORRELATIVE").is_some()
-}
-
 /// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
 fn pose2_of<const D: usize>(t: &Rigid<D>) -> Pose2 {
     Pose2 {
@@ -673,14 +666,7 @@ mod tests {
     fn correlative_seed_recovers_a_prediction_off_by_half_a_metre_and_fifteen_degrees() {
         let truth = pose(3.4, 2.3, 0.1);
         let predicted = truth.compose(&pose(-0.45, 0.35, -0.26));
-        let mut params = ScanToMapParams::default();
-        if std::env::var_os("NOPRIOR").is_some() {
-            params.translation_prior_weight = 0.0;
-        }
-        if std::env::var_os("NOREFINE").is_some() {
-            params.refine_threshold_m = 0.0;
-        }
-        let r = second_scan(params, &truth, &predicted);
+        let r = second_scan(ScanToMapParams::default(), &truth, &predicted);
         let error = truth.between(&r.pose);
         assert!(!r.fallback, "{r:?}");
         assert!(error.translation.norm() < 0.02, "{error:?}");

@@ -102,6 +102,8 @@ pub fn slam(
         poses: icp,
         fallbacks: icp_fallbacks,
         odometry_correction,
+        correlative_searches,
+        correlative_seeds,
     } = matched;
     timer.stop();
 
@@ -119,6 +121,12 @@ pub fn slam(
     report
         .extra
         .insert("max_range_readings".into(), max_range_readings.into());
+    if config.matching.correlative.enabled {
+        report.extra.insert(
+            "correlative".into(),
+            serde_json::json!({"searches": correlative_searches, "seeds": correlative_seeds}),
+        );
+    }
     if config.prediction.calibrate_odometry {
         report.extra.insert(
             "odometry_correction".into(),
@@ -164,6 +172,9 @@ pub struct MatchedScans {
     pub fallbacks: usize,
     /// The odometry correction learned by the end of the run.
     pub odometry_correction: OdometryCorrection,
+    /// Scans for which the correlative search ran, and those registered from its pose.
+    pub correlative_searches: usize,
+    pub correlative_seeds: usize,
 }
 
 /// Scan-to-map ICP seeded by the (online-calibrated) odometry increment.
@@ -179,6 +190,7 @@ pub fn match_scans(
     let mut calibration = OdometryCalibration::new(config.prediction);
     let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
     let mut fallbacks = 0;
+    let (mut correlative_searches, mut correlative_seeds) = (0, 0);
     // The last scan whose pose was measured (registered, or the first), the start of the
     // interval the calibration learns from next.
     let mut last_measured: Option<usize> = None;
@@ -191,6 +203,8 @@ pub fn match_scans(
         let registered = matcher.register(scan, &predicted);
         matcher.update_threshold(&predicted, &registered.pose);
         fallbacks += registered.fallback as usize;
+        correlative_searches += registered.searched as usize;
+        correlative_seeds += registered.seeded_by_search as usize;
         if registered.fallback {
             last_measured = None;
         } else if registered.icp.is_some() || i == 0 {
@@ -211,6 +225,8 @@ pub fn match_scans(
         poses,
         fallbacks,
         odometry_correction: *calibration.correction(),
+        correlative_searches,
+        correlative_seeds,
     }
 }
 
