@@ -19,7 +19,9 @@ pub struct CorrelativeParams {
     /// Seed ICP from a correlative search (2D only) when the fit from the prediction (after
     /// the yaw retries) is poor or implausible, or the prediction moved far since the last
     /// registered scan; the ICP result from the search's pose replaces the first one when it
-    /// fits the local map's likelihood field better by `min_score_gain`.
+    /// fits the local map's likelihood field better by `min_score_gain`. Off by default: on
+    /// the benchmark (scripts/bench_logs.sh) it cuts the fallbacks of the sparse
+    /// corrupted-odometry logs and MIT CSAIL's error, but worsens others (ACES ATE, acapulco).
     pub enabled: bool,
     /// "Poor": the fit keeps fewer inliers than this fraction of the scan.
     pub trigger_inlier_fraction: f64,
@@ -57,7 +59,7 @@ pub struct CorrelativeParams {
 impl Default for CorrelativeParams {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             trigger_inlier_fraction: 0.6,
             trigger_translation_m: 0.25,
             trigger_rotation_rad: 0.15,

@@ -640,6 +640,13 @@ mod tests {
         pts
     }
 
+    /// The defaults with the correlative search on.
+    fn with_search() -> ScanToMapParams {
+        let mut params = ScanToMapParams::default();
+        params.correlative.enabled = true;
+        params
+    }
+
     fn pose(x: f64, y: f64, yaw: f64) -> Rigid<2> {
         rigid_of(&Pose2 { x, y, yaw })
     }
@@ -666,7 +673,7 @@ mod tests {
     fn correlative_seed_recovers_a_prediction_off_by_half_a_metre_and_fifteen_degrees() {
         let truth = pose(3.4, 2.3, 0.1);
         let predicted = truth.compose(&pose(-0.45, 0.35, -0.26));
-        let r = second_scan(ScanToMapParams::default(), &truth, &predicted);
+        let r = second_scan(with_search(), &truth, &predicted);
         let error = truth.between(&r.pose);
         assert!(!r.fallback, "{r:?}");
         assert!(error.translation.norm() < 0.02, "{error:?}");
@@ -676,7 +683,7 @@ mod tests {
     #[test]
     fn correlative_search_leaves_a_good_prediction_alone() {
         let truth = pose(3.4, 2.3, 0.1);
-        let params = ScanToMapParams::default();
+        let params = with_search();
         let with = second_scan(params, &truth, &truth);
         let mut off = params;
         off.correlative.enabled = false;
