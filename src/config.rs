@@ -88,6 +88,7 @@ impl Config {
         section(&mut out, "odometry", &self.odometry);
         section(&mut out, "matching", &self.matching);
         section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
+        section(&mut out, "matching.correlative", &self.matching.correlative);
         section(&mut out, "prediction", &self.prediction);
         loop_closure_sections(&mut out, "loop_closure", &self.loop_closure);
         section(&mut out, "mapping", &self.mapping);
@@ -97,6 +98,11 @@ impl Config {
         section(&mut out, "kitti", kitti);
         section(&mut out, "kitti.registration", &kitti.registration);
         section::<IcpParams>(&mut out, "kitti.registration.icp", &kitti.registration.icp);
+        section(
+            &mut out,
+            "kitti.registration.correlative",
+            &kitti.registration.correlative,
+        );
         section(&mut out, "kitti.bev", &kitti.bev);
         loop_closure_sections(&mut out, "kitti.loop_closure", &kitti.loop_closure);
         out
@@ -152,6 +158,9 @@ fn fields_of(path: &str) -> Option<&'static [&'static str]> {
         "odometry" => crate::odometry::OdometryConfig::FIELD_NAMES,
         "matching" | "kitti.registration" => ScanToMapParams::FIELD_NAMES,
         "matching.icp" | "kitti.registration.icp" => IcpParams::FIELD_NAMES,
+        "matching.correlative" | "kitti.registration.correlative" => {
+            crate::matching::correlative::CorrelativeParams::FIELD_NAMES
+        }
         "prediction" => crate::matching::motion::PredictionConfig::FIELD_NAMES,
         "mapping" => MappingConfig::FIELD_NAMES,
         "texture" => crate::maps::texture::TextureConfig::FIELD_NAMES,

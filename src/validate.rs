@@ -11,6 +11,7 @@ use crate::loop_closing::LoopClosureConfig;
 use crate::maps::MappingConfig;
 use crate::maps::bev::BevParams;
 use crate::maps::texture::{KinectCalibration, TextureConfig};
+use crate::matching::correlative::CorrelativeParams;
 use crate::matching::motion::PredictionConfig;
 use crate::matching::{IcpParams, ScanToMapParams};
 use crate::odometry::OdometryConfig;
@@ -213,7 +214,32 @@ impl Validate for ScanToMapParams {
         )?;
         s.non_negative("map_min_point_spacing_m", self.map_min_point_spacing_m)?;
         s.non_negative("translation_prior_weight", self.translation_prior_weight)?;
+        self.correlative.check(&s.sub("correlative"))?;
         self.icp.check(&s.sub("icp"))
+    }
+}
+
+impl Validate for CorrelativeParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.within(
+            "trigger_inlier_fraction",
+            self.trigger_inlier_fraction,
+            0.0,
+            1.0,
+        )?;
+        s.non_negative("trigger_translation_m", self.trigger_translation_m)?;
+        s.non_negative("trigger_rotation_rad", self.trigger_rotation_rad)?;
+        s.within("min_score_gain", self.min_score_gain, 0.0, 1.0)?;
+        s.within("min_score", self.min_score, 0.0, 1.0)?;
+        s.within("window_m", self.window_m, 0.0, 100.0)?;
+        s.within("window_rad", self.window_rad, 0.0, std::f64::consts::PI)?;
+        s.within("angular_step_rad", self.angular_step_rad, 1e-4, 1.0)?;
+        s.within("cell_m", self.cell_m, 1e-3, 10.0)?;
+        s.count("coarse_cells", self.coarse_cells, 1, 64)?;
+        s.positive("sigma_m", self.sigma_m)?;
+        s.within("max_range_m", self.max_range_m, 0.1, 1000.0)?;
+        s.within("prior_penalty", self.prior_penalty, 0.0, 1.0)
     }
 }
 
