@@ -14,8 +14,8 @@ if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
     cargo +nightly install cargo-fuzz --locked
 fi
 ./seed.sh >/dev/null
-# Same flags as the documented long run (README), so one build serves both.
-cargo +nightly fuzz build --codegen-units 16
+# No separate `cargo fuzz build`: `cargo fuzz run` builds each target with its own profile
+# settings, and a build with other settings first would be compiled twice.
 for t in "${targets[@]}"; do
     mkdir -p "artifacts/$t"
     echo "smoke.sh: $t for ${seconds} s" >&2
