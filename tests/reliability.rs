@@ -4,31 +4,13 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{gridslam, run};
 
-fn gridslam(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gridslam"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn os(s: &str) -> &std::ffi::OsStr {
     s.as_ref()
-}
-
-/// `gridslam run INPUT --out OUT --quiet EXTRA...`.
-fn run(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        os("run"),
-        input.as_os_str(),
-        os("--out"),
-        out.as_os_str(),
-        os("--quiet"),
-    ];
-    args.extend(extra.iter().map(|s| os(s)));
-    gridslam(&args)
 }
 
 /// Exit code 1, one stderr line holding every needle, no panic, and `dir` left as it was

@@ -3,29 +3,11 @@
 
 mod common;
 
+use common::{gridslam, run};
+
 use gridslam::base::tum::read_tum;
 use gridslam::eval::relations::{RelationsReport, evaluate, read_relations};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn gridslam(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gridslam"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn run(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args: Vec<&std::ffi::OsStr> = vec![
-        "run".as_ref(),
-        input.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-    ];
-    args.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
-    gridslam(&args)
-}
 
 fn relations_of(trajectory: &Path, relations: &Path) -> RelationsReport {
     evaluate(
