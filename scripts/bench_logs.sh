@@ -13,7 +13,9 @@
 # /usr/bin/time -v (apt-get install time).
 #
 # Usage: scripts/bench_logs.sh [WORK_DIR]   (data: $GRIDSLAM_DATA or ../shared/datasets;
-#        SEEDS="1 2 3" and LOGS="intel aces ..." narrow the set; a given WORK_DIR is kept)
+#        SEEDS="1 2 3" and LOGS="intel aces ..." narrow the set; GRIDSLAM_BIN=PATH runs that
+#        binary instead of building this tree; GRIDSLAM_CONFIG=FILE passes --config FILE to every
+#        run; a given WORK_DIR is kept)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data=${GRIDSLAM_DATA:-../shared/datasets}
@@ -21,9 +23,13 @@ raw_dir=$data/carmen/radish_slamevaluation
 ref_dir=$data/carmen/corrected_stachniss
 seeds=${SEEDS:-"1 2 3"}
 logs=${LOGS:-"intel aces mit-csail seattle orebro edmonton freiburg-101 acapulco belgioioso"}
-bin=$PWD/target/release/gridslam
 [ -x /usr/bin/time ] || { echo "error: /usr/bin/time missing (apt-get install time)" >&2; exit 1; }
-cargo build --release --quiet
+if [ -n "${GRIDSLAM_BIN:-}" ]; then
+  bin=$GRIDSLAM_BIN
+else
+  bin=$PWD/target/release/gridslam
+  cargo build --release --quiet
+fi
 if [ $# -ge 1 ]; then
   work=$1
   mkdir -p "$work"
@@ -41,6 +47,7 @@ run_one() {
   rm -rf "$dir" && mkdir -p "$dir"
   local status=ok
   if ! /usr/bin/time -v -o "$dir/time.txt" "$bin" run "$log" --out "$dir/out" --quiet \
+      ${GRIDSLAM_CONFIG:+--config "$GRIDSLAM_CONFIG"} \
       > "$dir/run.log" 2>&1; then
     status="run failed: $(tail -n 1 "$dir/run.log")"
   fi

@@ -264,6 +264,10 @@ impl Validate for PredictionConfig {
         s.non_negative(
             "calibration_max_coefficient",
             self.calibration_max_coefficient,
+        )?;
+        s.fraction(
+            "calibration_min_forward_information",
+            self.calibration_min_forward_information,
         )
     }
 }

@@ -15,6 +15,11 @@ const NONE: u32 = u32::MAX;
 /// Cells added on every side whenever a point falls outside the grid, so growth is rare.
 const GROWTH_MARGIN_CELLS: i64 = 64;
 
+/// Cells per axis of a block, the unit of the occupancy counts that let a query far from
+/// every point return at once: a scan's points on new ground would otherwise visit every
+/// cell within the search radius (441 at 0.5 m over 5 cm cells), most of a scan's search time.
+const BLOCK_CELLS: i64 = 8;
+
 /// A point set in a dense grid of `cell_m` cells; queries return the exact nearest point within
 /// [`DenseGrid::search_radius_m`] (nothing beyond it).
 #[derive(Clone, Debug)]
@@ -27,6 +32,9 @@ pub struct DenseGrid<const D: usize> {
     head: Vec<u32>,
     next: Vec<u32>,
     points: Vec<Point<D>>,
+    /// Points per block of `BLOCK_CELLS`^D cells (row-major over `block_dims`).
+    block_points: Vec<u32>,
+    block_dims: [usize; D],
     /// Queries ignore points farther than this (m).
     pub search_radius_m: f64,
 }
@@ -40,6 +48,8 @@ impl<const D: usize> DenseGrid<D> {
             head: Vec::new(),
             next: Vec::new(),
             points: Vec::new(),
+            block_points: Vec::new(),
+            block_dims: [0; D],
             search_radius_m,
         }
     }
@@ -60,6 +70,7 @@ impl<const D: usize> DenseGrid<D> {
     /// Removes every point (keeps the allocation and the bounds).
     pub fn clear(&mut self) {
         self.head.fill(NONE);
+        self.block_points.fill(0);
         self.next.clear();
         self.points.clear();
     }
@@ -74,6 +85,8 @@ impl<const D: usize> DenseGrid<D> {
         self.points.push(*p);
         self.next.push(self.head[cell]);
         self.head[cell] = index;
+        let block = self.block_index(&key);
+        self.block_points[block] += 1;
     }
 
     pub fn extend(&mut self, points: &[Point<D>]) {
@@ -100,6 +113,56 @@ impl<const D: usize> DenseGrid<D> {
             .fold(0, |index, ((k, o), n)| index * n + (k - o) as usize)
     }
 
+    /// Row-major index of the block holding a key inside the grid.
+    fn block_index(&self, key: &[i64; D]) -> usize {
+        key.iter()
+            .zip(&self.origin)
+            .zip(&self.block_dims)
+            .fold(0, |index, ((k, o), n)| {
+                index * n + ((k - o) / BLOCK_CELLS) as usize
+            })
+    }
+
+    /// True when no point lies in the blocks covering the square of half-width
+    /// `search_radius_m` around `query` (so none lies within the radius).
+    fn nothing_near(&self, query: &Point<D>) -> bool {
+        let r = self.search_radius_m;
+        let mut lo = [0i64; D];
+        let mut hi = [0i64; D];
+        for i in 0..D {
+            let last = self.dims[i] as i64 - 1;
+            lo[i] = (((query[i] - r) / self.cell_m).floor() as i64 - self.origin[i]).max(0);
+            hi[i] = (((query[i] + r) / self.cell_m).floor() as i64 - self.origin[i]).min(last);
+            if lo[i] > hi[i] {
+                return true;
+            }
+            (lo[i], hi[i]) = (lo[i] / BLOCK_CELLS, hi[i] / BLOCK_CELLS);
+        }
+        // Odometer over the block range.
+        let mut block = lo;
+        loop {
+            let index = block
+                .iter()
+                .zip(&self.block_dims)
+                .fold(0, |index, (b, n)| index * n + *b as usize);
+            if self.block_points[index] > 0 {
+                return false;
+            }
+            let mut axis = D;
+            loop {
+                if axis == 0 {
+                    return true;
+                }
+                axis -= 1;
+                if block[axis] < hi[axis] {
+                    block[axis] += 1;
+                    break;
+                }
+                block[axis] = lo[axis];
+            }
+        }
+    }
+
     /// Enlarges the bounds to hold `key` (plus a margin) and re-files every point.
     fn grow_to(&mut self, key: &[i64; D]) {
         let empty = self.head.is_empty();
@@ -117,6 +180,8 @@ impl<const D: usize> DenseGrid<D> {
         self.origin = lo;
         self.dims = std::array::from_fn(|i| (hi[i] - lo[i]) as usize);
         self.head = vec![NONE; self.dims.iter().product()];
+        self.block_dims = self.dims.map(|n| n.div_ceil(BLOCK_CELLS as usize));
+        self.block_points = vec![0; self.block_dims.iter().product()];
         let points = std::mem::take(&mut self.points);
         self.next.clear();
         for p in &points {
@@ -133,7 +198,7 @@ impl<const D: usize> DenseGrid<D> {
     /// The ring search; without `want_second` it stops as soon as the nearest point is certain
     /// (the returned margin is then only a bound up to the nearest distance).
     fn search(&self, query: &Point<D>, want_second: bool) -> Option<(&Point<D>, f64, f64)> {
-        if self.points.is_empty() {
+        if self.points.is_empty() || self.nothing_near(query) {
             return None;
         }
         let center = self.key_of(query);

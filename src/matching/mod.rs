@@ -3,6 +3,7 @@
 
 pub mod adaptive;
 pub mod correlative;
+pub mod degeneracy;
 pub mod grid;
 pub mod icp;
 pub mod kabsch;

@@ -52,8 +52,13 @@ pub struct PredictionConfig {
     /// point ICP keeps a few per cent of its seed's error, so a systematic odometry error (Intel's
     /// odometry curves ~3°/m while driving straight) would otherwise become a heading drift.
     pub calibrate_odometry: bool,
-    /// Also learn the forward-distance scale c (off: c = 0). On ACES the reference relations
-    /// keep the odometry's distances, and ICP's distances along corridors are the weaker ones.
+    /// Also learn the forward-distance scale c (off: c = 0), from the intervals that pass
+    /// `calibration_min_forward_information`. Off by default, measured with
+    /// scripts/bench_logs.sh: on it cuts the error of the corrupted-odometry logs (whose
+    /// odometry is 2 % short; acapulco 0.28 → 0.09 m, orebro 0.78 → 0.16 m) but breaks MIT
+    /// CSAIL (0.44 → 3.4 m, ICP sliding along a long corridor) and worsens Intel (0.067 →
+    /// 0.084 m) and freiburg-101 (0.045 → 0.14 m). Without the corridor gate it is worse still
+    /// (Intel 0.14 m).
     pub calibrate_forward_scale: bool,
     /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
     /// follows slow changes (load, floor, tyre wear).
@@ -65,6 +70,11 @@ pub struct PredictionConfig {
     pub calibration_max_forward_error_m: f64,
     /// Bound on every coefficient (|a|, |b| in rad/m, |c|): a fit outside it is clamped.
     pub calibration_max_coefficient: f64,
+    /// The forward scale is learned only from intervals whose scan holds at least this
+    /// fraction (0..=1) of its translation information along the robot's forward axis
+    /// (`matching::degeneracy`; 0.5 in a room, near 0 in a corridor): along a corridor ICP
+    /// only repeats its seed, or pairs points short of the true motion.
+    pub calibration_min_forward_information: f64,
 }
 
 impl Default for PredictionConfig {
@@ -76,6 +86,7 @@ impl Default for PredictionConfig {
             calibration_max_yaw_error_rad: 0.05,
             calibration_max_forward_error_m: 0.1,
             calibration_max_coefficient: 0.2,
+            calibration_min_forward_information: 0.2,
         }
     }
 }
@@ -148,9 +159,15 @@ impl OdometryCalibration {
         }
     }
 
-    /// Learns from one interval between two registered scans: what odometry said and what
-    /// registration found.
-    pub fn observe(&mut self, odometry_increment: &Rigid2, registered_increment: &Rigid2) {
+    /// Learns from one interval between two registered scans: what odometry said, what
+    /// registration found, and the fraction of the registered scan's translation information
+    /// along the forward axis (1 where that is not known to be weak).
+    pub fn observe(
+        &mut self,
+        odometry_increment: &Rigid2,
+        registered_increment: &Rigid2,
+        forward_information: f64,
+    ) {
         if !self.config.calibrate_odometry {
             return;
         }
@@ -174,10 +191,12 @@ impl OdometryCalibration {
         self.yaw_normal =
             prior + (self.yaw_normal - prior) * keep + regressors * regressors.transpose();
         self.yaw_rhs = self.yaw_rhs * keep + regressors * yaw_residual;
-        self.forward_normal =
-            PRIOR_WEIGHT + (self.forward_normal - PRIOR_WEIGHT) * keep + odo_forward_m.powi(2);
-        self.forward_rhs =
-            self.forward_rhs * keep + odo_forward_m * (reg_forward_m - odo_forward_m);
+        if forward_information >= self.config.calibration_min_forward_information {
+            self.forward_normal =
+                PRIOR_WEIGHT + (self.forward_normal - PRIOR_WEIGHT) * keep + odo_forward_m.powi(2);
+            self.forward_rhs =
+                self.forward_rhs * keep + odo_forward_m * (reg_forward_m - odo_forward_m);
+        }
         let bound = self.config.calibration_max_coefficient;
         let yaw_fit = self
             .yaw_normal
@@ -249,7 +268,7 @@ mod tests {
             let forward_m = 0.05 + 0.05 * ((k % 7) as f64 / 6.0);
             let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
             let odometry = Rigid2::from_xy_yaw(forward_m, 0.0, yaw_rad);
-            calibration.observe(&odometry, &truth.apply(&odometry));
+            calibration.observe(&odometry, &truth.apply(&odometry), 1.0);
         }
         let learned = calibration.correction();
         assert!(
@@ -272,13 +291,48 @@ mod tests {
         assert!((x - tx).abs() < 1e-4 && (yaw - tyaw).abs() < 1e-4);
     }
 
+    /// Intervals whose scan carries no forward information (a corridor) teach the yaw model
+    /// but not the forward scale, however far the registered distance is from the odometry's.
+    #[test]
+    fn the_forward_scale_learns_only_where_the_scan_measures_forward() {
+        let config = PredictionConfig {
+            calibrate_forward_scale: true,
+            ..PredictionConfig::default()
+        };
+        let truth = OdometryCorrection {
+            yaw_per_rad: -0.05,
+            yaw_per_m: 0.0,
+            forward_scale: 0.03,
+        };
+        let learn = |forward_information: f64| {
+            let mut calibration = OdometryCalibration::new(config);
+            for k in 0..500 {
+                let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
+                let odometry = Rigid2::from_xy_yaw(0.1, 0.0, yaw_rad);
+                calibration.observe(&odometry, &truth.apply(&odometry), forward_information);
+            }
+            *calibration.correction()
+        };
+        let corridor = learn(0.05);
+        assert_eq!(corridor.forward_scale, 0.0);
+        assert!(
+            (corridor.yaw_per_rad - truth.yaw_per_rad).abs() < 2e-3,
+            "{corridor:?}"
+        );
+        let room = learn(0.5);
+        assert!(
+            (room.forward_scale - truth.forward_scale).abs() < 1e-3,
+            "{room:?}"
+        );
+    }
+
     /// A gross disagreement (a failed fit, a wheel slip) is not learned from; with the feature
     /// off the increment passes through untouched.
     #[test]
     fn calibration_ignores_outliers_and_can_be_off() {
         let mut calibration = OdometryCalibration::new(PredictionConfig::default());
         let odometry = Rigid2::from_xy_yaw(0.1, 0.0, 0.0);
-        calibration.observe(&odometry, &Rigid2::from_xy_yaw(0.1, 0.0, 0.3));
+        calibration.observe(&odometry, &Rigid2::from_xy_yaw(0.1, 0.0, 0.3), 1.0);
         assert_eq!((calibration.learned, calibration.rejected), (0, 1));
         assert_eq!(*calibration.correction(), OdometryCorrection::default());
         let off = OdometryCalibration::new(PredictionConfig {

@@ -68,6 +68,13 @@ pub struct ScanToMapParams {
     pub max_range_m: f64,
     /// Results with fewer inliers than this fraction of the scan fall back to the prediction.
     pub min_inlier_fraction: f64,
+    /// A scan that fell back only because ICP kept fewer than `min_inlier_fraction` inliers
+    /// (its result stayed within `max_correction_m` / `max_correction_rad` of the prediction)
+    /// still joins the map, at the prediction: it sees mostly ground the map does not hold yet
+    /// (a doorway, a new hall, scans a metre apart), and the prediction is the best estimate
+    /// there is. Without it the map never grows into that ground and every later scan falls
+    /// back too (scripts/bench_logs.sh: edmonton 274 of 340 scans fell back, 2 with it).
+    pub unmatched_scans_join_map: bool,
     /// Results farther than this (m) from the prediction fall back to it ...
     pub max_correction_m: f64,
     /// ... or turned more than this (rad) away from it.
@@ -116,6 +123,7 @@ impl Default for ScanToMapParams {
             min_motion_m: 0.01,
             max_range_m: 20.0,
             min_inlier_fraction: 0.3,
+            unmatched_scans_join_map: true,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,
             insert_voxel_fraction: 1.0,
@@ -243,8 +251,12 @@ impl<const D: usize> ScanToMap<D> {
             }
             _ => first_scan,
         };
-        // A scan that fell back to the prediction is not trusted enough to shape the map.
-        if !registered.fallback && self.is_keyframe(&registered.pose) {
+        // A scan that fell back to the prediction is not trusted enough to shape the map,
+        // unless it fell back only for want of map under it (see `unmatched_scans_join_map`).
+        let joins = !registered.fallback
+            || (self.params.unmatched_scans_join_map
+                && self.sees_new_ground(&registered, predicted));
+        if joins && self.is_keyframe(&registered.pose) {
             if !self.params.two_stage_downsampling {
                 self.downsampler
                     .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
@@ -255,6 +267,17 @@ impl<const D: usize> ScanToMap<D> {
         self.insert_buffer = insert;
         self.last_registered = Some(registered.pose);
         registered
+    }
+
+    /// A fallback for want of inliers alone: ICP found too little of the map to hold on to,
+    /// yet did not pull the scan beyond the plausibility bounds of the prediction.
+    fn sees_new_ground(&self, registered: &Registered<D>, predicted: &Rigid<D>) -> bool {
+        registered.icp.as_ref().is_some_and(|r| {
+            let c = predicted.between(&r.transform);
+            r.inlier_fraction < self.params.min_inlier_fraction
+                && c.translation.norm() <= self.params.max_correction_m
+                && c.rotation_angle() <= self.params.max_correction_rad
+        })
     }
 
     /// How many points the last registered scan had after downsampling (the ICP source).
@@ -693,5 +716,55 @@ mod tests {
         let error = truth.between(&with.pose);
         assert!(error.translation.norm() < 0.01, "{error:?}");
         assert!(error.rotation_angle() < 0.005, "{error:?}");
+    }
+
+    /// Wall points every 2 cm from a to b.
+    fn wall(a: [f64; 2], b: [f64; 2]) -> Vec<Point<2>> {
+        let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
+        (0..=n)
+            .map(|i| {
+                let t = i as f64 / n as f64;
+                Point::<2>::new(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+            })
+            .collect()
+    }
+
+    /// A corridor 2 m wide seen from the origin up to `reach_m` ahead (sensor = world frame).
+    fn corridor(reach_m: f64) -> Vec<Point<2>> {
+        let mut points = wall([0.0, -1.0], [reach_m, -1.0]);
+        points.extend(wall([0.0, 1.0], [reach_m, 1.0]));
+        points.extend(wall([reach_m, -1.0], [reach_m, 1.0]));
+        points
+    }
+
+    /// The map holds 2 m of corridor; the next scan sees 12 m (five sixths of it new ground),
+    /// so ICP keeps too few inliers and that scan falls back. Whether it joins the map decides
+    /// the scan after it, which sees the same 12 m: registered against it, or lost as well.
+    fn after_new_ground(join: bool) -> (Registered<2>, Registered<2>) {
+        let params = ScanToMapParams {
+            unmatched_scans_join_map: join,
+            keyframe_translation_m: 0.0,
+            keyframe_rotation_rad: 0.0,
+            register_min_translation_m: 0.0,
+            register_min_rotation_rad: 0.0,
+            ..ScanToMapParams::default()
+        };
+        let mut matcher = ScanToMap::<2>::new(params);
+        let at = Rigid::<2>::identity();
+        matcher.register(&corridor(2.0), &at);
+        let new_ground = matcher.register(&corridor(12.0), &at);
+        (new_ground, matcher.register(&corridor(12.0), &at))
+    }
+
+    #[test]
+    fn a_scan_of_new_ground_joins_the_map_so_the_next_one_registers() {
+        let (new_ground, next) = after_new_ground(true);
+        assert!(new_ground.fallback, "{new_ground:?}");
+        let icp = new_ground.icp.expect("registered");
+        assert!(icp.inlier_fraction < 0.3, "{icp:?}");
+        assert!(!next.fallback, "{next:?}");
+        assert!(next.icp.expect("registered").inlier_fraction > 0.9);
+        let (_, lost) = after_new_ground(false);
+        assert!(lost.fallback, "{lost:?}");
     }
 }

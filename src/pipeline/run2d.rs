@@ -9,6 +9,7 @@ use crate::geometry::{Point, Rigid2};
 use crate::loop_closing::close_loops_2d;
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
+use crate::matching::degeneracy::information_fraction_along;
 use crate::matching::{NeighbourSearch, OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 pub use crate::outputs::results::SlamRun;
@@ -303,9 +304,11 @@ pub fn match_scans(
             last_measured = None;
         } else if registered.icp.is_some() || i == 0 {
             if let Some(j) = last_measured {
+                let forward = nalgebra::Vector2::x();
                 calibration.observe(
                     &odometry[j].between(&odometry[i]),
                     &poses[j].between(&registered.pose),
+                    information_fraction_along(scan, &forward),
                 );
             }
             last_measured = Some(i);

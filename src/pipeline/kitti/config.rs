@@ -83,6 +83,8 @@ impl Default for KittiConfig {
                 max_range_m,
                 // Only absurd results fall back to the prediction.
                 min_inlier_fraction: 0.05,
+                // KISS-ICP: every frame joins the map.
+                unmatched_scans_join_map: true,
                 max_correction_m: 10.0,
                 max_correction_rad: 0.5,
                 icp: IcpParams {
