@@ -1,7 +1,9 @@
 //! The foundation every stage may use and that uses no stage: atomic files and output
-//! folders, numeric text rows, and time-stamped trajectories (TUM files).
+//! folders, numeric text rows, time-stamped trajectories (TUM files) and nearest-stamp
+//! look-ups.
 
 pub mod atomic;
 pub mod numeric;
 pub mod out_dir;
+pub mod time_index;
 pub mod tum;

@@ -11,8 +11,8 @@
 //!   E = (gt_k⁻¹ gt_k+1)⁻¹ (est_k⁻¹ est_k+1); RMSE of ‖trans(E)‖ (m) and of the rotation angle
 //!   of E (deg). Independent of the alignment.
 
+use crate::base::time_index::TimeIndex;
 use crate::base::tum::StampedPose;
-use crate::eval::TimeIndex;
 use crate::geometry::{Point, Rigid3};
 use crate::matching::kabsch::kabsch;
 

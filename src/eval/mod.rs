@@ -13,44 +13,6 @@ use crate::base::tum::read_tum;
 use crate::error::{Error, Result};
 use std::path::PathBuf;
 
-/// Timestamps sorted for nearest-stamp look-ups.
-pub(crate) struct TimeIndex {
-    /// (time s, original index), sorted by time (stable for equal times).
-    sorted: Vec<(f64, usize)>,
-}
-
-impl TimeIndex {
-    pub(crate) fn new(times_s: impl Iterator<Item = f64>) -> Self {
-        let mut sorted: Vec<(f64, usize)> = times_s.enumerate().map(|(i, t)| (t, i)).collect();
-        sorted.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        Self { sorted }
-    }
-
-    /// The index of the stamp nearest `t_s` if within `tolerance_s` (ties: the earlier stamp,
-    /// then the lower index).
-    pub(crate) fn nearest(&self, t_s: f64, tolerance_s: f64) -> Option<usize> {
-        let after = self.sorted.partition_point(|&(t, _)| t < t_s);
-        let mut best: Option<(f64, usize)> = None;
-        // Candidates: the last stamp before t_s (first of its equal run) and the first at or
-        // after it.
-        let before = after.checked_sub(1).map(|i| {
-            let t = self.sorted[i].0;
-            self.sorted.partition_point(|&(u, _)| u < t)
-        });
-        for i in before
-            .into_iter()
-            .chain((after < self.sorted.len()).then_some(after))
-        {
-            let (t, index) = self.sorted[i];
-            let diff = (t - t_s).abs();
-            if diff <= tolerance_s && best.is_none_or(|(d, _)| diff < d) {
-                best = Some((diff, index));
-            }
-        }
-        best.map(|(_, index)| index)
-    }
-}
-
 /// `gridslam eval`: score a run.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
@@ -230,20 +192,4 @@ fn run_map(args: &MapArgs) -> Result<()> {
         );
     }
     print_report(args.json, &report, map::format_table(&report))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn nearest_stamp_within_tolerance() {
-        let index = TimeIndex::new([3.0, 1.0, 2.0, 2.0].into_iter());
-        assert_eq!(index.nearest(2.00005, 1e-4), Some(2));
-        assert_eq!(index.nearest(1.4, 1e-4), None);
-        assert_eq!(index.nearest(1.4, 0.5), Some(1));
-        assert_eq!(index.nearest(2.6, 0.5), Some(0));
-        assert_eq!(index.nearest(-5.0, 0.5), None);
-        assert_eq!(index.nearest(3.2, 0.5), Some(0));
-    }
 }

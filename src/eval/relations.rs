@@ -8,9 +8,9 @@
 //! the |wrapped yaw difference| for planar motion). Reported: mean and population standard
 //! deviation (divide by N) of both, and the means of their squares (m², deg²).
 
+use crate::base::time_index::TimeIndex;
 use crate::base::tum::StampedPose;
 use crate::error::{Error, Result, WithPath};
-use crate::eval::TimeIndex;
 use crate::geometry::Rigid3;
 use nalgebra::{Rotation3, Vector3};
 use std::path::Path;

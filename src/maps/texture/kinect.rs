@@ -1,6 +1,7 @@
 //! The Kinect sensor: image sizes, the course calibration (depth → RGB pixel, camera pose),
 //! the image streams of a recording and their PNG files.
 
+use crate::base::time_index::nearest_sorted;
 use crate::dataset::ece276a::{Kinect, disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
@@ -209,19 +210,7 @@ impl KinectFrames {
 
     /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame).
     pub fn nearest_rgb(&self, time_s: f64) -> Option<usize> {
-        if self.rgb.is_empty() {
-            return None;
-        }
-        let after = self.rgb.partition_point(|f| f.time_s < time_s);
-        let candidates = [
-            after.checked_sub(1),
-            (after < self.rgb.len()).then_some(after),
-        ];
-        candidates.into_iter().flatten().min_by(|&a, &b| {
-            let da = (self.rgb[a].time_s - time_s).abs();
-            let db = (self.rgb[b].time_s - time_s).abs();
-            da.total_cmp(&db).then(a.cmp(&b))
-        })
+        nearest_sorted(&self.rgb, |f| f.time_s, time_s)
     }
 }
 
