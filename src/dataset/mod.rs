@@ -128,15 +128,14 @@ pub enum DatasetFormat {
     Rosbag,
 }
 
-/// ECE 276A Kinect frames, for the texture stage: image k (from 1) of dataset `index` is at
+/// ECE 276A Kinect images, for the texture stage: image k (from 1) of dataset `index` is at
 /// `ece276a::disparity_png_path(root, index, k)` / `rgb_png_path`, taken at
-/// `disparity_time_stamps[k - 1]` / `rgb_time_stamps[k - 1]`.
+/// `stamps.disparity_time_stamps[k - 1]` / `stamps.rgb_time_stamps[k - 1]`.
 #[derive(Clone, Debug, PartialEq)]
-pub struct KinectFrames {
+pub struct KinectImages {
     pub root: PathBuf,
     pub index: u32,
-    pub disparity_time_stamps: Vec<f64>,
-    pub rgb_time_stamps: Vec<f64>,
+    pub stamps: ece276a::Kinect,
 }
 
 /// Everything the 2D pipeline needs, as plain data.
@@ -153,7 +152,7 @@ pub struct Dataset2d {
     /// LiDAR pose in the robot frame.
     pub t_robot_lidar: Rigid2,
     /// ECE 276A only, when `Kinect{N}.npz` exists.
-    pub kinect: Option<KinectFrames>,
+    pub kinect: Option<KinectImages>,
     /// What the loader decided or repaired, one line each, for logs and run reports (e.g.
     /// `3702 time stamps repaired`, `no-return range 81.825 m (plateau of the log)`).
     pub notes: Vec<String>,
@@ -416,11 +415,10 @@ pub fn load_ece276a_with(root: &Path, index: u32, config: &DatasetConfig) -> Res
         ),
         None => "no Kinect file".to_string(),
     });
-    let kinect = recording.kinect.map(|k| KinectFrames {
+    let kinect = recording.kinect.map(|stamps| KinectImages {
         root: root.to_path_buf(),
         index,
-        disparity_time_stamps: k.disparity_time_stamps,
-        rgb_time_stamps: k.rgb_time_stamps,
+        stamps,
     });
     Ok(Dataset2d {
         name: format!("ece276a-{index}"),

@@ -161,11 +161,7 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
     }
     // The texture stage's own check: stamps present and both image folders there.
     let kinect = data.kinect.as_ref().and_then(|k| {
-        let stamps = crate::dataset::ece276a::Kinect {
-            disparity_time_stamps: k.disparity_time_stamps.clone(),
-            rgb_time_stamps: k.rgb_time_stamps.clone(),
-        };
-        crate::maps::texture::KinectFrames::discover(&k.root, k.index, Some(&stamps))
+        crate::maps::texture::KinectFrames::discover(&k.root, k.index, Some(&k.stamps))
     });
     Ok(SlamRun {
         dataset_name: data.name.clone(),

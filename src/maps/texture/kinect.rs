@@ -187,16 +187,6 @@ impl KinectFrames {
         }
     }
 
-    /// The frames of a loaded 2D dataset's Kinect streams (`crate::dataset::KinectFrames`,
-    /// the course layout).
-    pub fn from_dataset(frames: &crate::dataset::KinectFrames) -> KinectFrames {
-        let kinect = Kinect {
-            disparity_time_stamps: frames.disparity_time_stamps.clone(),
-            rgb_time_stamps: frames.rgb_time_stamps.clone(),
-        };
-        Self::course_layout(&frames.root, frames.index, &kinect)
-    }
-
     /// The frames if the recording has images: `None` when there are no Kinect time stamps or
     /// the `dataRGBD/Disparity{N}` or `dataRGBD/RGB{N}` folder is absent (the caller prints a
     /// notice and skips texture mapping).
