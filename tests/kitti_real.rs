@@ -48,7 +48,10 @@ fn sequence_00_frames_10_to_15_beats_kiss_icp() {
         eval.official.is_none(),
         "4 m is far shorter than a 100 m segment"
     );
-    assert_eq!(run.stats.iter().filter(|s| s.fallback).count(), 0);
+    assert_eq!(
+        run.stats.iter().filter(|s| s.registration.fallback).count(),
+        0
+    );
     assert!(
         run.tr.is_some(),
         "calib.txt is found in the sequence folder"

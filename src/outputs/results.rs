@@ -102,14 +102,10 @@ impl KittiRun {
     }
 }
 
-/// What registering one scan did.
+/// What registering one scan against the local map did (the KITTI odometry's step, and the
+/// registration part of each frame's [`FrameStats`]).
 #[derive(Clone, Copy, Debug, Serialize)]
-pub struct FrameStats {
-    pub frame: usize,
-    /// Points read from the file (finite ones).
-    pub points: usize,
-    /// Points dropped for a non-finite coordinate.
-    pub non_finite_dropped: usize,
+pub struct RegistrationStats {
     /// Points left after the range crop.
     pub points_in_range: usize,
     /// ICP source points after downsampling.
@@ -120,6 +116,19 @@ pub struct FrameStats {
     pub gate_m: f64,
     /// True when the ICP result was implausible and the prediction was kept.
     pub fallback: bool,
+}
+
+/// What reading and registering one scan did.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct FrameStats {
+    pub frame: usize,
+    /// Points read from the file (finite ones).
+    pub points: usize,
+    /// Points dropped for a non-finite coordinate.
+    pub non_finite_dropped: usize,
+    /// Flattened: `report.json`'s `per_frame` keys stay one flat object per frame.
+    #[serde(flatten)]
+    pub registration: RegistrationStats,
     /// Registration time (s): crop, downsampling, ICP, map update.
     pub register_s: f64,
     /// Time to read the file and apply the vertical correction (s).

@@ -17,7 +17,7 @@ use crate::loop_closing::{
     LoopClosureReport, odometry_chain,
 };
 
-pub use crate::outputs::results::FrameStats;
+pub use crate::outputs::results::{FrameStats, RegistrationStats};
 pub use crate::outputs::results::{KittiEvaluation, KittiRun};
 pub use config::KittiConfig;
 pub use odometry::{KittiOdometry, OdometryStep};
@@ -158,12 +158,7 @@ pub fn run_sequence(seq_dir: &Path, options: &KittiRunOptions) -> Result<KittiRu
             frame: scan.frame,
             points: points.len(),
             non_finite_dropped,
-            points_in_range: step.points_in_range,
-            source_points: step.source_points,
-            icp_iterations: step.icp_iterations,
-            inlier_fraction: step.inlier_fraction,
-            gate_m: step.gate_m,
-            fallback: step.fallback,
+            registration: step.registration,
             register_s,
             load_s,
         });

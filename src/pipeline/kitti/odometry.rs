@@ -5,6 +5,7 @@ use crate::geometry::{Point, Rigid3};
 
 use super::KittiConfig;
 use crate::matching::{ConstantVelocity, ScanToMap};
+use crate::outputs::results::RegistrationStats;
 
 /// The KITTI LiDAR odometry: a range crop, then the generic `ScanToMap<3>` driven by a
 /// constant-velocity prediction.
@@ -21,12 +22,7 @@ pub struct KittiOdometry {
 pub struct OdometryStep {
     /// `T_world_velo`.
     pub pose: Rigid3,
-    pub points_in_range: usize,
-    pub source_points: usize,
-    pub icp_iterations: usize,
-    pub inlier_fraction: f64,
-    pub gate_m: f64,
-    pub fallback: bool,
+    pub registration: RegistrationStats,
 }
 
 impl KittiOdometry {
@@ -62,12 +58,14 @@ impl KittiOdometry {
         self.motion.update(&registered.pose);
         OdometryStep {
             pose: registered.pose,
-            points_in_range,
-            source_points: self.scan_to_map.last_source_len(),
-            icp_iterations: registered.icp.map_or(0, |r| r.iterations),
-            inlier_fraction: registered.icp.map_or(f64::NAN, |r| r.inlier_fraction),
-            gate_m,
-            fallback: registered.fallback,
+            registration: RegistrationStats {
+                points_in_range,
+                source_points: self.scan_to_map.last_source_len(),
+                icp_iterations: registered.icp.map_or(0, |r| r.iterations),
+                inlier_fraction: registered.icp.map_or(f64::NAN, |r| r.inlier_fraction),
+                gate_m,
+                fallback: registered.fallback,
+            },
         }
     }
 

@@ -59,7 +59,11 @@ impl KittiRun {
             seconds_per_frame: self.seconds_per_frame,
             load_seconds_per_frame: self.load_seconds_per_frame,
             non_finite_points_dropped: self.non_finite_dropped,
-            fallback_frames: self.stats.iter().filter(|s| s.fallback).count(),
+            fallback_frames: self
+                .stats
+                .iter()
+                .filter(|s| s.registration.fallback)
+                .count(),
             loop_closures: self.loop_closure.as_ref().map(|l| l.accepted),
             rpe_trans_mean_m: eval.map(|e| e.run.rpe_trans_mean_m),
             rpe_trans_mean_percent: eval.map(|e| e.run.rpe_trans_mean_percent),
