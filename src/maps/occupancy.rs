@@ -159,56 +159,23 @@ impl OccupancyGrid {
         margin_m: f64,
         max_cells: usize,
     ) -> Result<(), MapTooLarge> {
-        let res = self.resolution_m;
-        if self.width > 0 {
-            let (c0, r0) = self.cell_index(min[0], min[1]);
-            let (c1, r1) = self.cell_index(max[0], max[1]);
-            if c0 >= 0 && r0 >= 0 && (c1 as usize) < self.width && (r1 as usize) < self.height {
-                return Ok(());
-            }
+        let growth = self.plan_growth(min, max, margin_m);
+        if self.width > 0 && growth.shift_cells == [0.0; 2] && growth.size_cells == self.size() {
+            return Ok(());
         }
-        self.check_growth(min, max, margin_m, max_cells)?;
-        let margin_cells = (margin_m / res).ceil() as i64;
-        let (new_origin, new_w, new_h, shift_c, shift_r) = if self.width == 0 {
-            let ox = (min[0] / res).floor() as i64 - margin_cells;
-            let oy = (min[1] / res).floor() as i64 - margin_cells;
-            let w = (max[0] / res).floor() as i64 + margin_cells - ox + 1;
-            let h = (max[1] / res).floor() as i64 + margin_cells - oy + 1;
-            (
-                [ox as f64 * res, oy as f64 * res],
-                w as usize,
-                h as usize,
-                0,
-                0,
-            )
-        } else {
-            let (c0, r0) = self.cell_index(min[0], min[1]);
-            let (c1, r1) = self.cell_index(max[0], max[1]);
-            let grow_left = if c0 < 0 { -c0 + margin_cells } else { 0 };
-            let grow_down = if r0 < 0 { -r0 + margin_cells } else { 0 };
-            let grow_right = (c1 - self.width as i64 + 1).max(0);
-            let grow_up = (r1 - self.height as i64 + 1).max(0);
-            let grow_right = if grow_right > 0 {
-                grow_right + margin_cells
-            } else {
-                0
-            };
-            let grow_up = if grow_up > 0 {
-                grow_up + margin_cells
-            } else {
-                0
-            };
-            (
-                [
-                    self.origin_m[0] - grow_left as f64 * res,
-                    self.origin_m[1] - grow_down as f64 * res,
-                ],
-                self.width + (grow_left + grow_right) as usize,
-                self.height + (grow_down + grow_up) as usize,
-                grow_left as usize,
-                grow_down as usize,
-            )
-        };
+        let cells = growth.size_cells[0] * growth.size_cells[1];
+        // Also refuses NaN (a non-finite box), which no comparison accepts.
+        if !(cells <= max_cells as f64) {
+            return Err(MapTooLarge {
+                cells,
+                size_m: growth.size_cells.map(|c| c * self.resolution_m),
+                resolution_m: self.resolution_m,
+                max_cells,
+            });
+        }
+        // At most `max_cells` cells: every count below is a small whole number.
+        let [new_w, new_h] = growth.size_cells.map(|c| c as usize);
+        let [shift_c, shift_r] = growth.shift_cells.map(|c| c as usize);
         let mut log_odds = vec![0.0f32; new_w * new_h];
         let mut hits = vec![0u32; new_w * new_h];
         for row in 0..self.height {
@@ -217,7 +184,7 @@ impl OccupancyGrid {
             log_odds[start..start + self.width].copy_from_slice(&self.log_odds[src.clone()]);
             hits[start..start + self.width].copy_from_slice(&self.hits[src]);
         }
-        self.origin_m = new_origin;
+        self.origin_m = growth.origin_m;
         self.width = new_w;
         self.height = new_h;
         self.log_odds = log_odds;
@@ -225,37 +192,51 @@ impl OccupancyGrid {
         Ok(())
     }
 
-    /// Refuses a growth to hold [min, max] (m) plus `margin_m` when the grown grid would
-    /// have more than `max_cells` cells. Computed in floating point before any integer cell
-    /// arithmetic, which a corrupt coordinate (1e9 m, 1e300 m, NaN) would overflow; one cell
-    /// per side more than the growth itself, so the bound never refuses a grid that fits.
-    fn check_growth(
-        &self,
-        min: [f64; 2],
-        max: [f64; 2],
-        margin_m: f64,
-        max_cells: usize,
-    ) -> Result<(), MapTooLarge> {
+    /// (width, height) in cells, as floating point like [`Growth`].
+    fn size(&self) -> [f64; 2] {
+        [self.width as f64, self.height as f64]
+    }
+
+    /// The grid grown to hold [min, max] (m): each side that does not hold it grows by what
+    /// is missing plus `margin_m`, in whole cells. Cell counts are floating point so that a
+    /// corrupt coordinate (1e9 m, 1e300 m, NaN) gives a huge or NaN size to refuse, never an
+    /// integer overflow.
+    fn plan_growth(&self, min: [f64; 2], max: [f64; 2], margin_m: f64) -> Growth {
         let res = self.resolution_m;
-        let mut lo = [min[0] - margin_m, min[1] - margin_m];
-        let mut hi = [max[0] + margin_m, max[1] + margin_m];
-        if self.width > 0 {
-            for (axis, cells) in [self.width, self.height].into_iter().enumerate() {
-                lo[axis] = lo[axis].min(self.origin_m[axis]);
-                hi[axis] = hi[axis].max(self.origin_m[axis] + cells as f64 * res);
-            }
+        let margin_cells = (margin_m / res).ceil();
+        if self.width == 0 {
+            let first = [0, 1].map(|a| (min[a] / res).floor() - margin_cells);
+            let last = [0, 1].map(|a| (max[a] / res).floor() + margin_cells);
+            return Growth {
+                origin_m: first.map(|c| c * res),
+                size_cells: [0, 1].map(|a| last[a] - first[a] + 1.0),
+                shift_cells: [0.0; 2],
+            };
         }
-        let size_m = [hi[0] - lo[0], hi[1] - lo[1]];
-        let cells = (size_m[0] / res + 3.0) * (size_m[1] / res + 3.0);
-        if cells <= max_cells as f64 {
-            return Ok(());
+        let size = self.size();
+        let mut growth = Growth {
+            origin_m: self.origin_m,
+            size_cells: size,
+            shift_cells: [0.0; 2],
+        };
+        for a in 0..2 {
+            let first = ((min[a] - self.origin_m[a]) / res).floor();
+            let last = ((max[a] - self.origin_m[a]) / res).floor();
+            let below = if first < 0.0 {
+                -first + margin_cells
+            } else {
+                0.0
+            };
+            let above = if last >= size[a] {
+                last - size[a] + 1.0 + margin_cells
+            } else {
+                0.0
+            };
+            growth.origin_m[a] = self.origin_m[a] - below * res;
+            growth.size_cells[a] = size[a] + below + above;
+            growth.shift_cells[a] = below;
         }
-        Err(MapTooLarge {
-            cells,
-            size_m,
-            resolution_m: res,
-            max_cells,
-        })
+        growth
     }
 
     /// Integrates one scan: a Bresenham ray from `sensor_world` to each endpoint, free evidence
@@ -449,6 +430,16 @@ pub fn build_map(
             .map_err(|e| e.at_scan(i, pose))?;
     }
     Ok(builder.into_grid())
+}
+
+/// A planned growth of an [`OccupancyGrid`] (see `OccupancyGrid::plan_growth`).
+struct Growth {
+    /// The grown grid's origin (m).
+    origin_m: [f64; 2],
+    /// Its (width, height) in cells.
+    size_cells: [f64; 2],
+    /// Where the old cell (0, 0) lands in it (cells).
+    shift_cells: [f64; 2],
 }
 
 /// A grid growth refused by `mapping.max_map_cells`.
