@@ -1,6 +1,7 @@
 //! The simulator writes the ECE 276A layout: the course reader reads it back exactly, the same
 //! seed gives the same bytes, and the sensor streams have the course's shapes and rates.
 
+use gridslam::cli::simulate::{SimulateArgs, config_from_args};
 use gridslam::dataset::ece276a::{self, read_recording};
 use gridslam::sim::{self, SimConfig};
 use std::collections::BTreeMap;
@@ -229,7 +230,7 @@ fn config_file_then_flags() {
         "seed = 4\nduration_s = 10.0\n[hokuyo]\nrange_noise_m = 0.03\n",
     )
     .unwrap();
-    let args = |seed: Option<u64>| sim::SimulateArgs {
+    let args = |seed: Option<u64>| SimulateArgs {
         out: tmp.path().join("out"),
         seed,
         duration: None,
@@ -238,14 +239,14 @@ fn config_file_then_flags() {
         json: false,
         from_log: Default::default(),
     };
-    let c = sim::config_from_args(&args(None)).unwrap();
+    let c = config_from_args(&args(None)).unwrap();
     assert_eq!(
         (c.seed, c.duration_s, c.hokuyo.range_noise_m),
         (4, 10.0, 0.03)
     );
     assert_eq!(c.imu, SimConfig::default().imu);
-    assert_eq!(sim::config_from_args(&args(Some(5))).unwrap().seed, 5);
+    assert_eq!(config_from_args(&args(Some(5))).unwrap().seed, 5);
     std::fs::write(&path, "[hokuyo]\nrange_noise = 0.03\n").unwrap();
-    let e = sim::config_from_args(&args(None)).unwrap_err().to_string();
+    let e = config_from_args(&args(None)).unwrap_err().to_string();
     assert!(e.contains("sim.toml") && e.contains("range_noise"), "{e}");
 }

@@ -1,9 +1,14 @@
 //! The `gridslam` command line: one file of argument parsing and glue per subcommand, each
 //! calling the library.
 
+pub mod batch;
+pub mod demo;
+pub mod eval;
+pub mod icp;
 pub mod kitti;
 pub mod posegraph;
 pub mod run;
+pub mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -23,21 +28,21 @@ enum Command {
     /// Run 2D SLAM on a dataset folder (ECE 276A layout) or a CARMEN log.
     Run(run::RunArgs),
     /// Run every dataset under a folder, each into OUT/NAME/, with summary.csv and summary.md.
-    Batch(crate::pipeline::batch::BatchArgs),
+    Batch(batch::BatchArgs),
     /// Print the default configuration (TOML, documented).
     Config,
     /// 3D LiDAR odometry on a KITTI odometry sequence (velodyne/*.bin).
     Kitti(kitti::KittiArgs),
     /// Align a canonical model to a measured 3D cloud (ECE 276A ICP warm-up).
-    Icp(crate::pipeline::icp_warmup::IcpArgs),
+    Icp(icp::IcpArgs),
     /// Score a run: relations metric, ATE/RPE, map IoU, KITTI metric.
-    Eval(crate::eval::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Optimise a g2o pose graph (SE(2) or SE(3)).
     Posegraph(posegraph::PosegraphArgs),
     /// Write a simulated ECE 276A dataset with ground truth.
-    Simulate(crate::sim::SimulateArgs),
+    Simulate(simulate::SimulateArgs),
     /// Simulate a dataset, run 2D SLAM on it and score the result against the ground truth.
-    Demo(crate::pipeline::demo::DemoArgs),
+    Demo(demo::DemoArgs),
 }
 
 /// `--rerun` is refused in one line when the `rerun` feature is not compiled in.
@@ -55,14 +60,14 @@ pub fn main() {
     let cli = Cli::parse();
     let result: crate::Result<()> = match &cli.command {
         Command::Run(args) => run::run(args),
-        Command::Batch(args) => crate::pipeline::batch::run_batch(args),
+        Command::Batch(args) => batch::run_batch(args),
         Command::Config => crate::config::run_config(),
         Command::Kitti(args) => kitti::run_kitti(args),
-        Command::Icp(args) => crate::pipeline::icp_warmup::run_icp(args),
-        Command::Eval(args) => crate::eval::run_eval(args),
+        Command::Icp(args) => icp::run_icp(args),
+        Command::Eval(args) => eval::run_eval(args),
         Command::Posegraph(args) => posegraph::run_posegraph(args),
-        Command::Simulate(args) => crate::sim::run_simulate(args),
-        Command::Demo(args) => crate::pipeline::demo::run_demo(args),
+        Command::Simulate(args) => simulate::run_simulate(args),
+        Command::Demo(args) => demo::run_demo(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

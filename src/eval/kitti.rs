@@ -5,11 +5,9 @@
 //! All functions take two equally long pose lists `T_world_sensor` (ground truth and estimate,
 //! any common sensor frame and any world frames: only relative motions are compared).
 
-use crate::dataset::kitti::read_poses;
 use crate::error::{Error, Result};
 use crate::geometry::Rigid3;
 use serde::Serialize;
-use std::path::PathBuf;
 
 /// Segment lengths (m) of the official metric.
 pub const SEGMENT_LENGTHS_M: [f64; 8] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0];
@@ -191,18 +189,6 @@ pub fn odometry_metric(gt: &[Rigid3], est: &[Rigid3]) -> Option<OdometryMetric> 
     })
 }
 
-/// `gridslam eval kitti GT_POSES EST_POSES [--json]`.
-#[derive(clap::Args, Debug)]
-pub struct EvalKittiArgs {
-    /// Ground-truth poses, KITTI format (12 values per line, line i = frame i).
-    pub gt_poses: PathBuf,
-    /// Estimated poses, KITTI format, one line per ground-truth line.
-    pub est_poses: PathBuf,
-    /// Print one JSON object on stdout instead of text.
-    #[arg(long)]
-    pub json: bool,
-}
-
 /// What `eval kitti` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalKittiReport {
@@ -246,51 +232,4 @@ pub fn evaluate(gt: &[Rigid3], est: &[Rigid3]) -> Result<EvalKittiReport> {
         drift_percent: run.drift_percent,
         gt_path_m: run.gt_path_m,
     })
-}
-
-pub fn run_eval_kitti(args: &EvalKittiArgs) -> Result<()> {
-    let gt = read_poses(&args.gt_poses)?;
-    let est = read_poses(&args.est_poses)?;
-    let report = evaluate(&gt, &est).map_err(|e| {
-        Error::msg(format!(
-            "{} vs {}: {e}",
-            args.gt_poses.display(),
-            args.est_poses.display()
-        ))
-    })?;
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string(&report).map_err(|e| Error::msg(format!("JSON: {e}")))?
-        );
-        return Ok(());
-    }
-    println!(
-        "frames: {}  (ground-truth path {:.1} m)",
-        report.frames, report.gt_path_m
-    );
-    match (report.t_rel_percent, report.r_rel_deg_per_100m) {
-        (Some(t), Some(r)) => {
-            println!(
-                "KITTI t_rel: {t:.4} %   r_rel: {r:.4} deg/100m   ({} segments)",
-                report.segments
-            );
-            for l in &report.per_length {
-                println!(
-                    "  {:>4.0} m: t_rel {:.4} %  r_rel {:.4} deg/100m  ({} segments)",
-                    l.length_m, l.t_rel_percent, l.r_rel_deg_per_100m, l.segments
-                );
-            }
-        }
-        _ => println!("KITTI t_rel / r_rel: not computable (path shorter than a 100 m segment)"),
-    }
-    println!(
-        "per-frame: translation {:.4} m ({:.3} %), rotation {:.4} deg; end drift {:.3} m ({:.3} %)",
-        report.rpe_trans_mean_m,
-        report.rpe_trans_mean_percent,
-        report.rpe_rot_mean_deg,
-        report.drift_m,
-        report.drift_percent
-    );
-    Ok(())
 }

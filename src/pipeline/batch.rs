@@ -1,6 +1,6 @@
-//! `gridslam batch DIR --out OUT`: every dataset under DIR (CARMEN logs, ROS bags, ECE 276A
-//! folders, KITTI sequences), each into `OUT/NAME/`, N at a time; a failing input is reported
-//! and the others finish. `OUT/summary.csv` and `OUT/summary.md` list every input with its
+//! `gridslam batch DIR --out OUT` (glue in `crate::cli::batch`): every dataset under DIR
+//! (CARMEN logs, ROS bags, ECE 276A folders, KITTI sequences), each into `OUT/NAME/`, N at a
+//! time; a failing input is reported and the others finish. `OUT/summary.csv` and `OUT/summary.md` list every input with its
 //! status and numbers, and the metrics where a reference lies beside the input
 //! (`NAME.relations`, a GMapping-corrected log `NAME-corrected.log.gz`, KITTI `poses/NN.txt`).
 //!
@@ -21,26 +21,20 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-/// Command-line arguments of `gridslam batch`.
-#[derive(clap::Args, Debug)]
-pub struct BatchArgs {
+/// What `batch` runs and how (the `gridslam batch` flags, `crate::cli::batch`).
+#[derive(Clone, Debug)]
+pub struct BatchOptions {
     /// A folder; every dataset under it is run.
     pub dir: PathBuf,
     /// Output folder: one sub-folder per input, plus summary.csv and summary.md.
-    #[arg(long)]
     pub out: PathBuf,
-    /// Inputs run at a time (default: the number of cores).
-    #[arg(long)]
+    /// Inputs run at a time (`None`: the number of cores).
     pub jobs: Option<usize>,
-    /// TOML file overriding the 2D defaults (see `gridslam config`); KITTI inputs use the
-    /// KITTI defaults.
-    #[arg(long)]
+    /// TOML file overriding the 2D defaults; KITTI inputs use the KITTI defaults.
     pub config: Option<PathBuf>,
     /// Redo inputs whose output is already complete.
-    #[arg(long)]
     pub force: bool,
     /// No per-input lines on stderr.
-    #[arg(long)]
     pub quiet: bool,
 }
 
@@ -342,25 +336,8 @@ fn check_batch_out(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Runs the `batch` subcommand; an error (exit code 1) when any input failed.
-pub fn run_batch(args: &BatchArgs) -> Result<()> {
-    let rows = batch(args)?;
-    let failed = rows.iter().filter(|r| r.failed()).count();
-    if failed > 0 {
-        return Err(Error::msg(format!(
-            "{failed} of {} inputs failed (see {})",
-            rows.len(),
-            args.out.join("summary.md").display()
-        )));
-    }
-    if !args.quiet {
-        eprintln!("wrote {}", args.out.display());
-    }
-    Ok(())
-}
-
 /// Runs every input under `args.dir` and writes the summaries; returns the rows.
-pub fn batch(args: &BatchArgs) -> Result<Vec<BatchRow>> {
+pub fn batch(args: &BatchOptions) -> Result<Vec<BatchRow>> {
     check_batch_out(&args.out)?;
     let config = Config::load(args.config.as_deref())?;
     let inputs = find_inputs(&args.dir, &args.out)?;
@@ -407,7 +384,7 @@ pub fn batch(args: &BatchArgs) -> Result<Vec<BatchRow>> {
 }
 
 /// Runs (or skips) one input and fills its row; never fails: errors become the status.
-fn run_input(input: &BatchInput, args: &BatchArgs, config: &Config) -> BatchRow {
+fn run_input(input: &BatchInput, args: &BatchOptions, config: &Config) -> BatchRow {
     let mut row = BatchRow {
         input: input
             .path

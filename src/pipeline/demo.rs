@@ -1,5 +1,6 @@
-//! `gridslam demo [--out outputs/demo] [--json]`: simulate a dataset, run the 2D pipeline on
-//! it, and score the result against the simulator's ground truth.
+//! `gridslam demo [--out outputs/demo] [--json]` (glue in `crate::cli::demo`): simulate a
+//! dataset, run the 2D pipeline on it, and score the result against the simulator's ground
+//! truth.
 //!
 //! Layout: `OUT/dataset/` (the simulated ECE 276A folder with `groundtruth/`), `OUT/run/` (the
 //! pipeline's outputs for dataset 20, plus `texture_odometry.png` / `texture_icp.png` /
@@ -22,22 +23,7 @@ use crate::geometry::Rigid2;
 use crate::maps::texture::GridGeometry;
 use crate::outputs::report::StageTimer;
 use crate::sim::{self, SimConfig, groundtruth};
-use std::path::PathBuf;
-
-/// `gridslam demo`.
-#[derive(clap::Args, Debug)]
-pub struct DemoArgs {
-    /// Output folder (replaced only if it is an earlier gridslam output).
-    #[arg(long, default_value = "outputs/demo")]
-    pub out: PathBuf,
-    /// Print one JSON object: ate_odometry_m, ate_icp_m, ate_optimized_m, iou_occupied,
-    /// iou_free, texture_error, seconds.
-    #[arg(long)]
-    pub json: bool,
-    /// No progress display.
-    #[arg(long)]
-    pub quiet: bool,
-}
+use std::path::{Path, PathBuf};
 
 /// The demo's scores (the `--json` keys).
 #[derive(Clone, Debug, serde::Serialize)]
@@ -63,11 +49,26 @@ fn stamped(times_s: &[f64], poses: &[Rigid2]) -> Vec<StampedPose> {
         .collect()
 }
 
-/// Runs `gridslam demo`.
-pub fn run_demo(args: &DemoArgs) -> Result<()> {
+/// What the demo did: its scores, the phases' wall times, what was scored and where it is.
+pub struct DemoRun {
+    pub report: DemoReport,
+    /// Simulated robot time (s).
+    pub duration_s: f64,
+    /// Wall time (s) of the simulation, and of the pipeline run on it.
+    pub simulate_s: f64,
+    pub run_s: f64,
+    /// The trajectory and map scored: `optimized` when the back-end ran, else `icp`.
+    pub best_name: &'static str,
+    /// The committed output folder.
+    pub out_dir: PathBuf,
+}
+
+/// Simulates a dataset into `out/dataset`, runs the 2D pipeline into `out/run` and scores it
+/// (progress shown unless `quiet`).
+pub fn simulate_and_score(out: &Path, quiet: bool) -> Result<DemoRun> {
     let started = std::time::Instant::now();
-    let out = OutputDir::create(&args.out, &[])?;
-    let progress = crate::outputs::progress::Progress::new("demo", !args.quiet);
+    let out = OutputDir::create(out, &[])?;
+    let progress = crate::outputs::progress::Progress::new("demo", !quiet);
     progress.stage("simulate");
     let sim_config = SimConfig::default();
     let simulation = sim::simulate(&sim_config)?;
@@ -128,35 +129,12 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
         texture_error,
         seconds: started.elapsed().as_secs_f64(),
     };
-    if args.json {
-        println!("{}", serde_json::to_string(&report).map_err(Error::msg)?);
-    } else {
-        let fmt = |v: Option<f64>| {
-            v.map_or("n/a (no optimised trajectory yet)".into(), |v| {
-                format!("{v:.3} m")
-            })
-        };
-        println!(
-            "simulated {:.0} s of robot time ({:.1} s), ran the pipeline ({:.1} s)",
-            sim_config.duration_s, simulate_s, run_s
-        );
-        println!("ATE odometry   {:.3} m", report.ate_odometry_m);
-        println!("ATE ICP        {:.3} m", report.ate_icp_m);
-        println!("ATE optimised  {}", fmt(report.ate_optimized_m));
-        println!(
-            "map IoU ({best_name}): occupied {:.3}, free {:.3}",
-            report.iou_occupied, report.iou_free
-        );
-        println!(
-            "texture error ({best_name}): {:.2} (mean |ΔRGB|, 0–255)",
-            report.texture_error
-        );
-        println!(
-            "pictures: {}/run/ (map_*.png, trajectories.png, texture_*.png); ground truth: {}/dataset/groundtruth/",
-            target.display(),
-            target.display()
-        );
-        println!("total {:.1} s", report.seconds);
-    }
-    Ok(())
+    Ok(DemoRun {
+        report,
+        duration_s: sim_config.duration_s,
+        simulate_s,
+        run_s,
+        best_name,
+        out_dir: target,
+    })
 }

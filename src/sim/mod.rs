@@ -105,6 +105,20 @@ impl Default for SimConfig {
     }
 }
 
+impl SimConfig {
+    /// The defaults, overridden by the TOML file at `path` when given (any subset of the
+    /// settings; unknown keys are errors naming the file).
+    pub fn load(path: Option<&Path>) -> Result<SimConfig> {
+        match path {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_path(path)?;
+                toml::from_str::<SimConfig>(&text).map_err(|e| Error::file(path, e.message()))
+            }
+            None => Ok(SimConfig::default()),
+        }
+    }
+}
+
 /// A simulated recording in memory (everything but the images, which are rendered while
 /// writing).
 pub struct Simulation {
@@ -423,91 +437,4 @@ fn write_png(path: &Path, image: &image::DynamicImage) -> Result<()> {
         )
         .with_path(path)?;
     std::fs::write(path, bytes).with_path(path)
-}
-
-/// `gridslam simulate`.
-#[derive(clap::Args, Debug)]
-pub struct SimulateArgs {
-    /// Output folder (the dataset root).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Seed of all noise [default: 1].
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Recorded robot time (s) [default: 75, one loop plus 4 m].
-    #[arg(long, conflicts_with = "from_log")]
-    pub duration: Option<f64>,
-    /// World: office (default) or hall.
-    #[arg(long, conflicts_with = "from_log")]
-    pub world: Option<String>,
-    /// --from-log and its odometry corruption.
-    #[command(flatten)]
-    pub from_log: from_log::FromLogArgs,
-    /// TOML file overriding any subset of the simulator settings (noise, sensor rates, motion;
-    /// rates, motion; for --from-log the `[odometry_corruption]` section); the flags override
-    /// it in turn.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// The simulator settings of `gridslam simulate`: defaults, then `--config`, then the flags.
-pub fn config_from_args(args: &SimulateArgs) -> Result<SimConfig> {
-    let mut config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).with_path(path)?;
-            toml::from_str::<SimConfig>(&text).map_err(|e| Error::file(path, e.message()))?
-        }
-        None => SimConfig::default(),
-    };
-    if let Some(seed) = args.seed {
-        config.seed = seed;
-    }
-    if let Some(duration) = args.duration {
-        config.duration_s = duration;
-    }
-    if let Some(world) = &args.world {
-        config.world = world.clone();
-    }
-    Ok(config)
-}
-
-/// Runs `gridslam simulate`.
-pub fn run_simulate(args: &SimulateArgs) -> Result<()> {
-    if let Some(log) = &args.from_log.from_log {
-        return from_log::run(args, log);
-    }
-    let started = std::time::Instant::now();
-    crate::base::out_dir::check_target(&args.out, &[])?;
-    let config = config_from_args(args)?;
-    let sim = simulate(&config)?;
-    let summary = write_simulation(&args.out, &sim)?;
-    let seconds = started.elapsed().as_secs_f64();
-    if args.json {
-        let mut value = serde_json::to_value(&summary).map_err(Error::msg)?;
-        value["seconds"] = serde_json::json!(seconds);
-        println!("{value}");
-    } else {
-        println!(
-            "simulated {:.0} s in world `{}` (seed {}): {:.1} m driven, {} encoder / {} IMU readings, {} scans, {} disparity + {} RGB frames",
-            config.duration_s,
-            config.world,
-            config.seed,
-            summary.path_length_m,
-            summary.encoder_readings,
-            summary.imu_readings,
-            summary.hokuyo_scans,
-            summary.disparity_frames,
-            summary.rgb_frames
-        );
-        println!(
-            "wrote {} ({:.1} MB) in {:.1} s",
-            summary.out_dir.display(),
-            summary.bytes as f64 / 1e6,
-            seconds
-        );
-    }
-    Ok(())
 }
