@@ -164,8 +164,9 @@ impl OccupancyGrid {
             return Ok(());
         }
         let cells = growth.size_cells[0] * growth.size_cells[1];
-        // Also refuses NaN (a non-finite box), which no comparison accepts.
-        if !(cells <= max_cells as f64) {
+        // False for NaN too: a box that is not finite is refused.
+        let fits = cells <= max_cells as f64;
+        if !fits {
             return Err(MapTooLarge {
                 cells,
                 size_m: growth.size_cells.map(|c| c * self.resolution_m),
