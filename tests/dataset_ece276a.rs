@@ -259,7 +259,7 @@ fn full_recording_round_trip_and_file_layout() {
     assert_eq!(ds.scans[7].time_s, h.time_stamps[7]);
     assert!((ds.t_robot_lidar.x() - 0.13323).abs() < 1e-12);
     let kinect = ds.kinect.as_ref().unwrap();
-    assert_eq!(kinect.disparity_time_stamps.len(), 2407);
+    assert_eq!(kinect.stamps.disparity_time_stamps.len(), 2407);
     assert_eq!(
         ece276a::disparity_png_path(&kinect.root, kinect.index, 1),
         dir.path().join("dataRGBD/Disparity20/disparity20_1.png")
