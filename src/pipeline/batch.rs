@@ -1,8 +1,9 @@
 //! `gridslam batch DIR --out OUT` (glue in `crate::cli::batch`): every dataset under DIR
 //! (CARMEN logs, ROS bags, ECE 276A folders, KITTI sequences), each into `OUT/NAME/`, N at a
-//! time; a failing input is reported and the others finish. `OUT/summary.csv` and `OUT/summary.md` list every input with its
-//! status and numbers, and the metrics where a reference lies beside the input
-//! (`NAME.relations`, a GMapping-corrected log `NAME-corrected.log.gz`, KITTI `poses/NN.txt`).
+//! time; a failing input is reported and the others finish. `OUT/summary.csv` and
+//! `OUT/summary.md` list every input with its status and numbers, and the metrics where a
+//! reference lies beside the input (`NAME.relations`, a GMapping-corrected log
+//! `NAME-corrected.log.gz`, KITTI `poses/NN.txt`).
 //!
 //! Each `OUT/NAME/` follows the `--out` rule (`base::out_dir`): built under a temporary
 //! name and committed when complete, so a folder with the marker is complete and a second call
