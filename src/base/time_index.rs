@@ -26,6 +26,17 @@ pub fn nearest_sorted<T>(sorted: &[T], time_of: impl Fn(&T) -> f64, t_s: f64) ->
     }
 }
 
+/// [`nearest_sorted`], kept only when that stamp is within `tolerance_s` of `t_s`.
+pub fn nearest_sorted_within<T>(
+    sorted: &[T],
+    time_of: impl Fn(&T) -> f64,
+    t_s: f64,
+    tolerance_s: f64,
+) -> Option<usize> {
+    nearest_sorted(sorted, &time_of, t_s)
+        .filter(|&k| (time_of(&sorted[k]) - t_s).abs() <= tolerance_s)
+}
+
 /// Time stamps in any order, sorted once for nearest-stamp look-ups.
 pub struct TimeIndex {
     /// (time s, original index), sorted by time (stable for equal times).
@@ -42,9 +53,7 @@ impl TimeIndex {
     /// The original index of the stamp nearest `t_s` if within `tolerance_s` (ties: the
     /// earlier stamp, then the lower index).
     pub fn nearest(&self, t_s: f64, tolerance_s: f64) -> Option<usize> {
-        let k = nearest_sorted(&self.sorted, |&(t, _)| t, t_s)?;
-        let (t, index) = self.sorted[k];
-        ((t - t_s).abs() <= tolerance_s).then_some(index)
+        nearest_sorted_within(&self.sorted, |&(t, _)| t, t_s, tolerance_s).map(|k| self.sorted[k].1)
     }
 }
 

@@ -1,7 +1,7 @@
 //! The Kinect sensor: image sizes, the course calibration (depth → RGB pixel, camera pose),
 //! the image streams of a recording and their PNG files.
 
-use crate::base::time_index::nearest_sorted;
+use crate::base::time_index::nearest_sorted_within;
 use crate::dataset::ece276a::{Kinect, disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
@@ -198,9 +198,10 @@ impl KinectFrames {
             .then(|| Self::course_layout(root, index, kinect))
     }
 
-    /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame).
-    pub fn nearest_rgb(&self, time_s: f64) -> Option<usize> {
-        nearest_sorted(&self.rgb, |f| f.time_s, time_s)
+    /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame) if it is
+    /// within `max_dt_s`.
+    pub fn nearest_rgb(&self, time_s: f64, max_dt_s: f64) -> Option<usize> {
+        nearest_sorted_within(&self.rgb, |f| f.time_s, time_s, max_dt_s)
     }
 }
 

@@ -284,8 +284,7 @@ fn map_frame(
 ) -> Result<usize> {
     let cal = &config.calibration;
     let rgb_index = frames
-        .nearest_rgb(frame.time_s)
-        .filter(|&k| (frames.rgb[k].time_s - frame.time_s).abs() <= config.max_pair_dt_s)
+        .nearest_rgb(frame.time_s, config.max_pair_dt_s)
         .ok_or_else(|| {
             Error::file(
                 &frame.path,
@@ -462,9 +461,11 @@ mod tests {
             disparity: vec![],
             rgb: vec![frame(1.0), frame(2.0), frame(3.0)],
         };
-        assert_eq!(frames.nearest_rgb(0.0), Some(0));
-        assert_eq!(frames.nearest_rgb(1.6), Some(1));
-        assert_eq!(frames.nearest_rgb(2.5), Some(1));
-        assert_eq!(frames.nearest_rgb(9.0), Some(2));
+        let any = f64::INFINITY;
+        assert_eq!(frames.nearest_rgb(0.0, any), Some(0));
+        assert_eq!(frames.nearest_rgb(1.6, any), Some(1));
+        assert_eq!(frames.nearest_rgb(2.5, any), Some(1));
+        assert_eq!(frames.nearest_rgb(9.0, any), Some(2));
+        assert_eq!(frames.nearest_rgb(2.5, 0.4), None);
     }
 }
