@@ -1,6 +1,7 @@
 //! The Kinect sensor: image sizes, the course calibration (depth → RGB pixel, camera pose),
 //! the image streams of a recording and their PNG files.
 
+use crate::base::time_index::nearest_sorted_within;
 use crate::dataset::ece276a::{Kinect, disparity_png_path, rgb_png_path};
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
@@ -186,16 +187,6 @@ impl KinectFrames {
         }
     }
 
-    /// The frames of a loaded 2D dataset's Kinect streams (`crate::dataset::KinectFrames`,
-    /// the course layout).
-    pub fn from_dataset(frames: &crate::dataset::KinectFrames) -> KinectFrames {
-        let kinect = Kinect {
-            disparity_time_stamps: frames.disparity_time_stamps.clone(),
-            rgb_time_stamps: frames.rgb_time_stamps.clone(),
-        };
-        Self::course_layout(&frames.root, frames.index, &kinect)
-    }
-
     /// The frames if the recording has images: `None` when there are no Kinect time stamps or
     /// the `dataRGBD/Disparity{N}` or `dataRGBD/RGB{N}` folder is absent (the caller prints a
     /// notice and skips texture mapping).
@@ -207,21 +198,10 @@ impl KinectFrames {
             .then(|| Self::course_layout(root, index, kinect))
     }
 
-    /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame).
-    pub fn nearest_rgb(&self, time_s: f64) -> Option<usize> {
-        if self.rgb.is_empty() {
-            return None;
-        }
-        let after = self.rgb.partition_point(|f| f.time_s < time_s);
-        let candidates = [
-            after.checked_sub(1),
-            (after < self.rgb.len()).then_some(after),
-        ];
-        candidates.into_iter().flatten().min_by(|&a, &b| {
-            let da = (self.rgb[a].time_s - time_s).abs();
-            let db = (self.rgb[b].time_s - time_s).abs();
-            da.total_cmp(&db).then(a.cmp(&b))
-        })
+    /// Index of the RGB frame nearest in time to `time_s` (ties → the earlier frame) if it is
+    /// within `max_dt_s`.
+    pub fn nearest_rgb(&self, time_s: f64, max_dt_s: f64) -> Option<usize> {
+        nearest_sorted_within(&self.rgb, |f| f.time_s, time_s, max_dt_s)
     }
 }
 
