@@ -205,7 +205,7 @@ PY
 # --- config: the printed defaults (needs the built CLI) if present, and small overrides.
 cf="$corpus/config"
 printf '[mapping]\nresolution_m = 0.1\n' >"$cf/mapping.toml"
-printf '[matching]\nmap_voxel_m = 0.05\nscan_voxel_m = 0.1\n\n[matching.icp]\nmax_iterations = 30\n' >"$cf/matching.toml"
+printf '[matching.voxels]\nmap_voxel_m = 0.05\nscan_voxel_m = 0.1\n\n[matching.icp]\nmax_iterations = 30\n' >"$cf/matching.toml"
 printf '[dataset]\ncarmen_scan_source = "flaser"\ncarmen_max_range_m = 50.0\n' >"$cf/dataset.toml"
 printf '[loop_closure.optimizer]\n' >"$cf/optimizer.toml"
 bin="$here/../target/release/gridslam"

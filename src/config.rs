@@ -86,9 +86,7 @@ impl Config {
         );
         section(&mut out, "dataset", &self.dataset);
         section(&mut out, "odometry", &self.odometry);
-        section(&mut out, "matching", &self.matching);
-        section::<IcpParams>(&mut out, "matching.icp", &self.matching.icp);
-        section(&mut out, "matching.correlative", &self.matching.correlative);
+        matching_sections(&mut out, "matching", &self.matching);
         section(&mut out, "prediction", &self.prediction);
         loop_closure_sections(&mut out, "loop_closure", &self.loop_closure);
         section(&mut out, "mapping", &self.mapping);
@@ -96,17 +94,24 @@ impl Config {
         section(&mut out, "texture.calibration", &self.texture.calibration);
         let kitti = &self.kitti;
         section(&mut out, "kitti", kitti);
-        section(&mut out, "kitti.registration", &kitti.registration);
-        section::<IcpParams>(&mut out, "kitti.registration.icp", &kitti.registration.icp);
-        section(
-            &mut out,
-            "kitti.registration.correlative",
-            &kitti.registration.correlative,
-        );
+        matching_sections(&mut out, "kitti.registration", &kitti.registration);
         section(&mut out, "kitti.bev", &kitti.bev);
         loop_closure_sections(&mut out, "kitti.loop_closure", &kitti.loop_closure);
         out
     }
+}
+
+/// `[name]` and its sub-sections of a scan-to-map configuration.
+fn matching_sections(out: &mut String, name: &str, params: &ScanToMapParams) {
+    section(out, name, params);
+    section(out, &format!("{name}.voxels"), &params.voxels);
+    section(out, &format!("{name}.keyframes"), &params.keyframes);
+    section(out, &format!("{name}.registration"), &params.registration);
+    section(out, &format!("{name}.gate"), &params.gate);
+    section(out, &format!("{name}.plausibility"), &params.plausibility);
+    section(out, &format!("{name}.retry"), &params.retry);
+    section::<IcpParams>(out, &format!("{name}.icp"), &params.icp);
+    section(out, &format!("{name}.correlative"), &params.correlative);
 }
 
 /// `[name]` and its sub-sections of a loop-closing configuration.
@@ -152,15 +157,16 @@ fn fields_of(path: &str) -> Option<&'static [&'static str]> {
             _ => None,
         };
     }
+    let matching_sub = path
+        .strip_prefix("matching")
+        .or_else(|| path.strip_prefix("kitti.registration"));
+    if let Some(sub) = matching_sub {
+        return matching_fields_of(sub);
+    }
     Some(match path {
         "" => SECTIONS,
         "dataset" => crate::dataset::DatasetConfig::FIELD_NAMES,
         "odometry" => crate::odometry::OdometryConfig::FIELD_NAMES,
-        "matching" | "kitti.registration" => ScanToMapParams::FIELD_NAMES,
-        "matching.icp" | "kitti.registration.icp" => IcpParams::FIELD_NAMES,
-        "matching.correlative" | "kitti.registration.correlative" => {
-            crate::matching::correlative::CorrelativeParams::FIELD_NAMES
-        }
         "prediction" => crate::matching::motion::PredictionConfig::FIELD_NAMES,
         "mapping" => MappingConfig::FIELD_NAMES,
         "texture" => crate::maps::texture::TextureConfig::FIELD_NAMES,
@@ -171,8 +177,39 @@ fn fields_of(path: &str) -> Option<&'static [&'static str]> {
     })
 }
 
+/// The keys of `[matching]` (or `[kitti.registration]`) and its sub-sections, by the rest of
+/// the path after the section's name ("" = the section itself).
+fn matching_fields_of(sub: &str) -> Option<&'static [&'static str]> {
+    use crate::matching::params as p;
+    Some(match sub {
+        "" => ScanToMapParams::FIELD_NAMES,
+        ".voxels" => p::VoxelParams::FIELD_NAMES,
+        ".keyframes" => p::KeyframeParams::FIELD_NAMES,
+        ".registration" => p::RegistrationParams::FIELD_NAMES,
+        ".gate" => p::GateParams::FIELD_NAMES,
+        ".plausibility" => p::PlausibilityParams::FIELD_NAMES,
+        ".retry" => p::RetryParams::FIELD_NAMES,
+        ".icp" => IcpParams::FIELD_NAMES,
+        ".correlative" => crate::matching::correlative::CorrelativeParams::FIELD_NAMES,
+        _ => return None,
+    })
+}
+
+/// Where a key of the old flat `[matching]` / `[kitti.registration]` layout went, as
+/// `[section.sub] key`; None for any other key or section.
+fn moved_to(path: &str, key: &str) -> Option<String> {
+    if path != "matching" && path != "kitti.registration" {
+        return None;
+    }
+    crate::matching::params::MOVED_KEYS
+        .iter()
+        .find(|(old, _, _)| *old == key)
+        .map(|(_, sub, new)| format!("[{path}.{sub}] {new}"))
+}
+
 /// Refuses a key that no section at its place has, naming the section, the key's line and
-/// the closest valid key (serde's own message lists every field and no section).
+/// where the key moved (a key of an older layout) or else the closest valid key (serde's own
+/// message lists every field and no section).
 fn check_keys(text: &str, table: &toml::Table, path: &str) -> std::result::Result<(), String> {
     // A table where a value belongs is a type error, reported by deserialisation.
     let Some(known) = fields_of(path) else {
@@ -185,6 +222,11 @@ fn check_keys(text: &str, table: &toml::Table, path: &str) -> std::result::Resul
                 p => format!("[{p}]"),
             };
             let line = key_line(text, key).map_or(String::new(), |n| format!("line {n}: "));
+            if let Some(new_place) = moved_to(path, key) {
+                return Err(format!(
+                    "{line}unknown key {key:?} in {place}: it moved to {new_place}"
+                ));
+            }
             return Err(format!(
                 "{line}unknown key {key:?} in {place} (did you mean {:?}?)",
                 closest(key, known)
@@ -340,6 +382,28 @@ mod tests {
     }
 
     #[test]
+    fn keys_of_the_flat_matching_layout_say_where_they_moved() {
+        let e = Config::from_toml_str("[matching]\nmap_voxel_m = 0.05\n").unwrap_err();
+        assert_eq!(
+            e,
+            "line 2: unknown key \"map_voxel_m\" in [matching]: it moved to [matching.voxels] \
+             map_voxel_m"
+        );
+        let e = Config::from_toml_str("[kitti.registration]\n\nretry_yaw_steps = 2\n").unwrap_err();
+        assert_eq!(
+            e,
+            "line 3: unknown key \"retry_yaw_steps\" in [kitti.registration]: it moved to \
+             [kitti.registration.retry] yaw_steps"
+        );
+        // Elsewhere the same name is only a typo.
+        let e = Config::from_toml_str("[mapping]\nmap_voxel_m = 0.05\n").unwrap_err();
+        assert!(e.contains("did you mean"), "{e}");
+        // The moved keys load in their new place.
+        let c = Config::from_toml_str("[matching.keyframes]\ntranslation_m = 0.2\n").unwrap();
+        assert_eq!(c.matching.keyframes.translation_m, 0.2);
+    }
+
+    #[test]
     fn type_and_syntax_errors_name_the_line_and_key() {
         let e = Config::from_toml_str("[loop_closure]\n\nenabled = \"yes\"\n").unwrap_err();
         assert!(
@@ -355,20 +419,24 @@ mod tests {
     fn values_are_range_checked_when_loaded() {
         for (text, needle) in [
             (
-                "[matching]\nmap_voxel_m = 0\n",
-                "[matching] map_voxel_m = 0: must be",
+                "[matching.voxels]\nmap_voxel_m = 0\n",
+                "[matching.voxels] map_voxel_m = 0: must be",
             ),
             (
-                "[matching]\nmap_voxel_m = -1\n",
-                "[matching] map_voxel_m = -1: must be",
+                "[matching.voxels]\nmap_voxel_m = -1\n",
+                "[matching.voxels] map_voxel_m = -1: must be",
             ),
             (
-                "[matching]\nscan_voxel_m = 0\n",
-                "[matching] scan_voxel_m = 0: must be",
+                "[matching.voxels]\nscan_voxel_m = 0\n",
+                "[matching.voxels] scan_voxel_m = 0: must be",
             ),
             (
-                "[matching]\nscan_voxel_m = nan\n",
-                "[matching] scan_voxel_m = NaN: must be",
+                "[matching.voxels]\nscan_voxel_m = nan\n",
+                "[matching.voxels] scan_voxel_m = NaN: must be",
+            ),
+            (
+                "[kitti.registration.gate]\nmax_range_m = 0\n",
+                "[kitti.registration.gate] max_range_m = 0: must be",
             ),
             (
                 "[texture]\nframe_stride = 0\n",
@@ -400,8 +468,12 @@ mod tests {
 
     #[test]
     fn kitti_sections_keep_kitti_defaults() {
-        let c = Config::from_toml_str("[kitti.registration]\nmap_voxel_m = 2.0\n").unwrap();
-        assert_eq!(c.kitti.registration.map_voxel_m, 2.0);
+        let c = Config::from_toml_str("[kitti.registration.voxels]\nmap_voxel_m = 2.0\n").unwrap();
+        assert_eq!(c.kitti.registration.voxels.map_voxel_m, 2.0);
+        assert_eq!(
+            c.kitti.registration.voxels.scan_voxel_m,
+            KittiConfig::default().registration.voxels.scan_voxel_m
+        );
         let kitti = KittiConfig::default();
         assert_eq!(c.kitti.registration.icp, kitti.registration.icp);
         assert_eq!(c.kitti.loop_closure, kitti.loop_closure);

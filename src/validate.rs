@@ -3,7 +3,7 @@
 //! voxel), silently degrade it (a NaN gate) or panic deep inside a stage (a zero stride).
 //!
 //! Each section struct implements [`Validate`]; the section's name is passed in because the
-//! same struct serves several sections (`[matching]` and `[kitti.registration]`,
+//! same struct serves several sections (`[matching.voxels]` and `[kitti.registration.voxels]`,
 //! `[loop_closure]` and `[kitti.loop_closure]`).
 
 use crate::dataset::DatasetConfig;
@@ -13,7 +13,10 @@ use crate::maps::bev::BevParams;
 use crate::maps::texture::{KinectCalibration, TextureConfig};
 use crate::matching::correlative::CorrelativeParams;
 use crate::matching::motion::PredictionConfig;
-use crate::matching::{IcpParams, ScanToMapParams};
+use crate::matching::{
+    GateParams, IcpParams, KeyframeParams, PlausibilityParams, RegistrationParams, RetryParams,
+    ScanToMapParams, VoxelParams,
+};
 use crate::odometry::OdometryConfig;
 use crate::pipeline::kitti::KittiConfig;
 use std::f64::consts::PI;
@@ -154,6 +157,20 @@ impl Validate for IcpParams {
 impl Validate for ScanToMapParams {
     fn check(&self, section: &str) -> Checked {
         let s = Section(section);
+        self.voxels.check(&s.sub("voxels"))?;
+        self.keyframes.check(&s.sub("keyframes"))?;
+        self.registration.check(&s.sub("registration"))?;
+        self.retry.check(&s.sub("retry"))?;
+        self.gate.check(&s.sub("gate"))?;
+        self.plausibility.check(&s.sub("plausibility"))?;
+        self.correlative.check(&s.sub("correlative"))?;
+        self.icp.check(&s.sub("icp"))
+    }
+}
+
+impl Validate for VoxelParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
         // A zero voxel puts every point into one voxel key (division by zero), a negative one
         // mirrors the keys: both break the map and the dense grid.
         s.positive("map_voxel_m", self.map_voxel_m)?;
@@ -165,18 +182,59 @@ impl Validate for ScanToMapParams {
             1_000_000,
         )?;
         s.positive("local_map_radius_m", self.local_map_radius_m)?;
-        s.non_negative("keyframe_translation_m", self.keyframe_translation_m)?;
-        s.non_negative("keyframe_rotation_rad", self.keyframe_rotation_rad)?;
-        s.non_negative(
-            "register_min_translation_m",
-            self.register_min_translation_m,
+        s.require(
+            self.insert_voxel_fraction > 0.0 && self.insert_voxel_fraction <= 1.0,
+            "insert_voxel_fraction",
+            self.insert_voxel_fraction,
+            "a number in (0, 1]",
         )?;
-        s.non_negative("register_min_rotation_rad", self.register_min_rotation_rad)?;
+        // Two-stage downsampling draws the registration source from the map-insert points:
+        // a scan voxel below the insert voxel would silently register at the insert voxel.
+        let insert_voxel_m = self.insert_voxel_m();
+        s.require(
+            !self.two_stage_downsampling || self.scan_voxel_m >= insert_voxel_m,
+            "scan_voxel_m",
+            self.scan_voxel_m,
+            format!(
+                ">= map_voxel_m × insert_voxel_fraction = {insert_voxel_m} with \
+                 two_stage_downsampling = true"
+            ),
+        )?;
+        s.non_negative("map_min_point_spacing_m", self.map_min_point_spacing_m)
+    }
+}
+
+impl Validate for KeyframeParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.non_negative("translation_m", self.translation_m)?;
+        s.non_negative("rotation_rad", self.rotation_rad)
+    }
+}
+
+impl Validate for RegistrationParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.non_negative("min_translation_m", self.min_translation_m)?;
+        s.non_negative("min_rotation_rad", self.min_rotation_rad)?;
         s.non_negative("refine_threshold_m", self.refine_threshold_m)?;
-        s.fraction("retry_inlier_fraction", self.retry_inlier_fraction)?;
-        s.angle("retry_yaw_step_rad", self.retry_yaw_step_rad)?;
+        s.non_negative("translation_prior_weight", self.translation_prior_weight)
+    }
+}
+
+impl Validate for RetryParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
+        s.fraction("inlier_fraction", self.inlier_fraction)?;
+        s.angle("yaw_step_rad", self.yaw_step_rad)?;
         // Each step costs two more ICP runs per doubted scan.
-        s.count("retry_yaw_steps", self.retry_yaw_steps, 0, 100)?;
+        s.count("yaw_steps", self.yaw_steps, 0, 100)
+    }
+}
+
+impl Validate for GateParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
         s.positive("initial_threshold_m", self.initial_threshold_m)?;
         s.non_negative("min_threshold_m", self.min_threshold_m)?;
         s.non_negative("max_threshold_m", self.max_threshold_m)?;
@@ -190,32 +248,16 @@ impl Validate for ScanToMapParams {
             ),
         )?;
         s.non_negative("min_motion_m", self.min_motion_m)?;
-        s.positive("max_range_m", self.max_range_m)?;
+        s.positive("max_range_m", self.max_range_m)
+    }
+}
+
+impl Validate for PlausibilityParams {
+    fn check(&self, section: &str) -> Checked {
+        let s = Section(section);
         s.fraction("min_inlier_fraction", self.min_inlier_fraction)?;
         s.non_negative("max_correction_m", self.max_correction_m)?;
-        s.angle("max_correction_rad", self.max_correction_rad)?;
-        s.require(
-            self.insert_voxel_fraction > 0.0 && self.insert_voxel_fraction <= 1.0,
-            "insert_voxel_fraction",
-            self.insert_voxel_fraction,
-            "a number in (0, 1]",
-        )?;
-        // Two-stage downsampling draws the registration source from the map-insert points:
-        // a scan voxel below the insert voxel would silently register at the insert voxel.
-        let insert_voxel_m = self.map_voxel_m * self.insert_voxel_fraction;
-        s.require(
-            !self.two_stage_downsampling || self.scan_voxel_m >= insert_voxel_m,
-            "scan_voxel_m",
-            self.scan_voxel_m,
-            format!(
-                ">= map_voxel_m × insert_voxel_fraction = {insert_voxel_m} with \
-                 two_stage_downsampling = true"
-            ),
-        )?;
-        s.non_negative("map_min_point_spacing_m", self.map_min_point_spacing_m)?;
-        s.non_negative("translation_prior_weight", self.translation_prior_weight)?;
-        self.correlative.check(&s.sub("correlative"))?;
-        self.icp.check(&s.sub("icp"))
+        s.angle("max_correction_rad", self.max_correction_rad)
     }
 }
 
@@ -447,20 +489,26 @@ mod tests {
 
     #[test]
     fn an_out_of_range_value_names_section_key_value_and_range() {
-        let params = ScanToMapParams {
-            map_voxel_m: 0.0,
-            ..ScanToMapParams::default()
-        };
-        let e = params.check("matching").unwrap_err().to_string();
-        assert_eq!(e, "[matching] map_voxel_m = 0: must be a finite number > 0");
-        let params = ScanToMapParams {
-            scan_voxel_m: f64::NAN,
-            ..ScanToMapParams::default()
-        };
+        let mut params = ScanToMapParams::default();
+        params.voxels.map_voxel_m = 0.0;
         let e = params.check("matching").unwrap_err().to_string();
         assert_eq!(
             e,
-            "[matching] scan_voxel_m = NaN: must be a finite number > 0"
+            "[matching.voxels] map_voxel_m = 0: must be a finite number > 0"
+        );
+        let mut params = ScanToMapParams::default();
+        params.voxels.scan_voxel_m = f64::NAN;
+        let e = params.check("matching").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "[matching.voxels] scan_voxel_m = NaN: must be a finite number > 0"
+        );
+        let mut params = ScanToMapParams::default();
+        params.retry.yaw_steps = 101;
+        let e = params.check("kitti.registration").unwrap_err().to_string();
+        assert!(
+            e.starts_with("[kitti.registration.retry] yaw_steps = 101"),
+            "{e}"
         );
     }
 
@@ -486,13 +534,14 @@ mod tests {
     fn two_stage_downsampling_needs_a_scan_voxel_at_least_the_insert_voxel() {
         let mut p = KittiConfig::default().registration;
         assert!(p.check("kitti.registration").is_ok());
-        p.scan_voxel_m = 0.4 * p.map_voxel_m;
+        p.voxels.scan_voxel_m = 0.4 * p.voxels.map_voxel_m;
         let e = p.check("kitti.registration").unwrap_err().to_string();
         assert!(
-            e.contains("scan_voxel_m = 0.4") && e.contains("two_stage"),
+            e.starts_with("[kitti.registration.voxels] scan_voxel_m = 0.4")
+                && e.contains("two_stage"),
             "{e}"
         );
-        p.two_stage_downsampling = false;
+        p.voxels.two_stage_downsampling = false;
         assert!(p.check("kitti.registration").is_ok());
     }
 }

@@ -84,17 +84,27 @@ fn bad_configuration_values_are_refused_naming_file_section_key_and_range() {
     let config = d.join("bad.toml");
     for (text, needles) in [
         (
-            "[matching]\nmap_voxel_m = 0\n",
-            &["bad.toml: [matching] map_voxel_m = 0: must be a finite number > 0"][..],
+            "[matching.voxels]\nmap_voxel_m = 0\n",
+            &["bad.toml: [matching.voxels] map_voxel_m = 0: must be a finite number > 0"][..],
         ),
-        ("[matching]\nmap_voxel_m = -1\n", &["map_voxel_m = -1"]),
         (
-            "[matching]\nscan_voxel_m = 0\n",
+            "[matching.voxels]\nmap_voxel_m = -1\n",
+            &["map_voxel_m = -1"],
+        ),
+        (
+            "[matching.voxels]\nscan_voxel_m = 0\n",
             &["scan_voxel_m = 0: must be"],
         ),
         (
-            "[matching]\nscan_voxel_m = nan\n",
+            "[matching.voxels]\nscan_voxel_m = nan\n",
             &["scan_voxel_m = NaN: must be"],
+        ),
+        (
+            "[matching]\nmap_voxel_m = 0.05\n",
+            &[
+                "bad.toml: line 2: unknown key \"map_voxel_m\" in [matching]: it moved to \
+               [matching.voxels] map_voxel_m",
+            ],
         ),
         (
             "[mapping]\nresolutoin_m = 0.1\n",

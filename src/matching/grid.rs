@@ -15,6 +15,15 @@ const NONE: u32 = u32::MAX;
 /// Cells added on every side whenever a point falls outside the grid, so growth is rare.
 const GROWTH_MARGIN_CELLS: i64 = 64;
 
+/// A grid over a box that would need more cells than the grid's bound allows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridTooLarge {
+    /// Cells the grid over the box would need (a float: a corrupt box overflows any integer).
+    pub cells: f64,
+    pub cell_m: f64,
+    pub max_cells: usize,
+}
+
 /// A point set in a dense grid of `cell_m` cells; queries return the exact nearest point within
 /// [`DenseGrid::search_radius_m`] (nothing beyond it).
 #[derive(Clone, Debug)]
@@ -29,6 +38,8 @@ pub struct DenseGrid<const D: usize> {
     points: Vec<Point<D>>,
     /// Queries ignore points farther than this (m).
     pub search_radius_m: f64,
+    /// Most cells [`DenseGrid::check_extent`] lets the grid plan for.
+    max_cells: usize,
 }
 
 impl<const D: usize> DenseGrid<D> {
@@ -41,7 +52,32 @@ impl<const D: usize> DenseGrid<D> {
             next: Vec::new(),
             points: Vec::new(),
             search_radius_m,
+            max_cells: usize::MAX,
         }
+    }
+
+    /// Bounds the grid to `max_cells` cells (see [`DenseGrid::check_extent`]).
+    pub fn set_max_cells(&mut self, max_cells: usize) {
+        self.max_cells = max_cells;
+    }
+
+    /// Refuses a box (m, low and high corners) whose grid, with the growth margin on every
+    /// side, would need more than the bound's cells. The grid is dense over its points'
+    /// bounding box, so its owner checks the box its points may reach before inserting them:
+    /// a corrupt range or pose would otherwise allocate without bound.
+    pub fn check_extent(&self, lo: &[f64; D], hi: &[f64; D]) -> Result<(), GridTooLarge> {
+        let side = |axis: usize| {
+            (hi[axis] - lo[axis]) / self.cell_m + 2.0 * GROWTH_MARGIN_CELLS as f64 + 1.0
+        };
+        let cells: f64 = (0..D).map(side).product();
+        if cells <= self.max_cells as f64 {
+            return Ok(());
+        }
+        Err(GridTooLarge {
+            cells,
+            cell_m: self.cell_m,
+            max_cells: self.max_cells,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -310,6 +346,22 @@ mod tests {
                 None => assert!(d1 > 1.0),
             }
         }
+    }
+
+    #[test]
+    fn extents_beyond_the_cell_bound_are_refused() {
+        let mut grid = DenseGrid::<2>::new(0.5, 1.0);
+        // 10 m at 0.5 m = 20 cells, plus the margin on both sides and one: 149 per axis.
+        let (lo, hi) = ([0.0, 0.0], [10.0, 10.0]);
+        assert_eq!(grid.check_extent(&lo, &hi), Ok(()));
+        grid.set_max_cells(149 * 149);
+        assert_eq!(grid.check_extent(&lo, &hi), Ok(()));
+        grid.set_max_cells(149 * 149 - 1);
+        let e = grid.check_extent(&lo, &hi).unwrap_err();
+        assert_eq!(
+            (e.cells, e.cell_m, e.max_cells),
+            (149.0 * 149.0, 0.5, 149 * 149 - 1)
+        );
     }
 
     #[test]

@@ -4,132 +4,14 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
-use crate::matching::correlative::{self, CorrelativeParams, LikelihoodField, Pose2};
-use crate::matching::grid::DenseGrid;
+use crate::matching::correlative::{self, LikelihoodField, Pose2};
+use crate::matching::grid::GridTooLarge;
 use crate::matching::icp::{
-    IcpParams, IcpResult, KdTarget, NearestNeighbours, TranslationPrior, align_with_prior,
+    IcpParams, IcpResult, NearestNeighbours, TranslationPrior, align_with_prior,
 };
-use crate::matching::voxel::{NeighbourSearch, VoxelDownsampler, VoxelMap};
-use serde::{Deserialize, Serialize};
-
-/// Parameters of [`ScanToMap`]; defaults suit a 2D indoor laser (see the config for 3D ones).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
-#[serde(default, deny_unknown_fields)]
-pub struct ScanToMapParams {
-    /// Voxel size (m) of the local map.
-    pub map_voxel_m: f64,
-    /// Voxel size (m) the scan is downsampled to before it is registered.
-    pub scan_voxel_m: f64,
-    /// Points kept per map voxel.
-    pub max_points_per_voxel: usize,
-    /// Map voxels farther than this from the sensor are dropped (m).
-    pub local_map_radius_m: f64,
-    /// A scan joins the map once the robot moved this far since the last one that did (m) ...
-    pub keyframe_translation_m: f64,
-    /// ... or turned this much (rad).
-    pub keyframe_rotation_rad: f64,
-    /// The kd-tree over the whole local map is rebuilt every this many keyframes; keyframes in
-    /// between go to a small kd-tree of recent points searched alongside it (1 = rebuild at
-    /// every keyframe). Rebuilding a large map at every keyframe dominates the 2D run time.
-    pub full_rebuild_keyframes: usize,
-    /// A scan is registered only once the prediction moved this far (m) from the last
-    /// registered scan ...; in between, the prediction (odometry) is trusted: over a few
-    /// centimetres it is accurate to millimetres, and ICP is the pipeline's main cost.
-    pub register_min_translation_m: f64,
-    /// ... or turned this much (rad). Both 0: register every scan.
-    pub register_min_rotation_rad: f64,
-    /// After the adaptive-gate ICP, refine once more with the gate capped at this (m), so
-    /// the final fit uses only close pairs (0 = off). The wide first stage captures large
-    /// prediction errors; the narrow one removes the pull of far, wrong pairs.
-    pub refine_threshold_m: f64,
-    /// Before ICP on the whole (downsampled) scan, run it on every this-many-th point
-    /// (1 = off; only for scans of at least 64 × this many points).
-    pub sparse_stage_stride: usize,
-    /// When the fit keeps fewer inliers than this fraction, the seed is doubted and ICP is
-    /// retried from seeds turned by ±k·`retry_yaw_step_rad` (k = 1..=`retry_yaw_steps`) about
-    /// the vertical axis; the fit with the most inliers wins (0 = never retry). Fast turns make
-    /// odometry yaw unreliable by several degrees, which a single seed cannot recover from.
-    pub retry_inlier_fraction: f64,
-    /// Yaw step (rad) between retry seeds.
-    pub retry_yaw_step_rad: f64,
-    /// Retry seeds on each side of the prediction.
-    pub retry_yaw_steps: usize,
-    /// The correlative seed search (2D), which replaces the yaw retries when enabled.
-    pub correlative: CorrelativeParams,
-    /// Correspondence gate (m) before the adaptive threshold has data.
-    pub initial_threshold_m: f64,
-    /// Smallest gate the adaptive threshold may return (m).
-    pub min_threshold_m: f64,
-    /// Largest gate the adaptive threshold may return (m); 0 = no bound.
-    pub max_threshold_m: f64,
-    /// Prediction errors below this (m) do not feed the adaptive threshold.
-    pub min_motion_m: f64,
-    /// Sensor range (m) used to weigh rotation errors in the adaptive threshold.
-    pub max_range_m: f64,
-    /// Results with fewer inliers than this fraction of the scan fall back to the prediction.
-    pub min_inlier_fraction: f64,
-    /// Results farther than this (m) from the prediction fall back to it ...
-    pub max_correction_m: f64,
-    /// ... or turned more than this (rad) away from it.
-    pub max_correction_rad: f64,
-    /// Scans join the map downsampled to this fraction of `map_voxel_m` (KISS-ICP: 0.5, so a
-    /// map voxel can hold several points; 1 = one point per map voxel per scan).
-    pub insert_voxel_fraction: f64,
-    /// Downsample the registration source from the map-insert points instead of the raw scan
-    /// (KISS-ICP's two-stage voxelisation: cheaper on 120k-point scans, same voxel size).
-    pub two_stage_downsampling: bool,
-    /// A point closer than this (m) to one already in its map voxel is not added; 0 = off
-    /// (KISS-ICP uses √(map_voxel_m² / max_points_per_voxel)).
-    pub map_min_point_spacing_m: f64,
-    /// How correspondences are found in the map.
-    pub neighbour_search: NeighbourSearch,
-    /// Weight of the prediction's position as one more ICP pair, in perfectly fitting pairs
-    /// (0 = off; see [`crate::matching::icp::align_with_prior`]). The 2D robot's odometry
-    /// measures distance well, and a corridor gives point-to-point ICP nothing to hold on to
-    /// along it.
-    pub translation_prior_weight: f64,
-    /// ICP settings (its gate is replaced by the adaptive threshold each scan).
-    pub icp: IcpParams,
-}
-
-impl Default for ScanToMapParams {
-    fn default() -> Self {
-        Self {
-            map_voxel_m: 0.05,
-            scan_voxel_m: 0.1,
-            max_points_per_voxel: 1,
-            local_map_radius_m: 50.0,
-            keyframe_translation_m: 0.1,
-            keyframe_rotation_rad: 0.05,
-            full_rebuild_keyframes: 10,
-            register_min_translation_m: 0.05,
-            register_min_rotation_rad: 0.02,
-            refine_threshold_m: 0.1,
-            sparse_stage_stride: 1,
-            retry_inlier_fraction: 0.9,
-            retry_yaw_step_rad: 0.04,
-            retry_yaw_steps: 3,
-            correlative: CorrelativeParams::default(),
-            initial_threshold_m: 0.5,
-            min_threshold_m: 0.1,
-            max_threshold_m: 0.0,
-            min_motion_m: 0.01,
-            max_range_m: 20.0,
-            min_inlier_fraction: 0.3,
-            max_correction_m: 0.5,
-            max_correction_rad: 0.35,
-            insert_voxel_fraction: 1.0,
-            two_stage_downsampling: false,
-            map_min_point_spacing_m: 0.0,
-            neighbour_search: NeighbourSearch::DenseGrid,
-            translation_prior_weight: 5.0,
-            icp: IcpParams {
-                reuse_correspondences: true,
-                ..IcpParams::default()
-            },
-        }
-    }
-}
+use crate::matching::local_map::{LocalMap, LocalMapIndex};
+pub use crate::matching::params::ScanToMapParams;
+use crate::matching::voxel::VoxelDownsampler;
 
 /// The outcome of registering one scan.
 #[derive(Clone, Copy, Debug)]
@@ -148,13 +30,8 @@ pub struct Registered<const D: usize> {
 
 pub struct ScanToMap<const D: usize> {
     params: ScanToMapParams,
-    map: VoxelMap<D>,
-    target: Option<TwoTierTarget<D>>,
-    /// The map again, for [`NeighbourSearch::DenseGrid`] (empty otherwise).
-    grid: DenseGrid<D>,
-    /// Points (world frame) of the keyframes added since the last full rebuild.
-    recent_points: Vec<Point<D>>,
-    keyframes_since_rebuild: usize,
+    /// The voxel map of recent keyframes and the neighbour search over it.
+    local_map: LocalMap<D>,
     threshold: AdaptiveThreshold,
     last_keyframe: Option<Rigid<D>>,
     last_registered: Option<Rigid<D>>,
@@ -166,21 +43,17 @@ pub struct ScanToMap<const D: usize> {
 
 impl<const D: usize> ScanToMap<D> {
     pub fn new(params: ScanToMapParams) -> Self {
+        let gate = &params.gate;
         Self {
             params,
-            map: VoxelMap::new(params.map_voxel_m, params.max_points_per_voxel)
-                .with_min_point_spacing(params.map_min_point_spacing_m),
-            target: None,
-            grid: DenseGrid::new(params.map_voxel_m, params.initial_threshold_m),
-            recent_points: Vec::new(),
-            keyframes_since_rebuild: 0,
+            local_map: LocalMap::new(&params),
             threshold: AdaptiveThreshold::new(
-                params.initial_threshold_m,
-                params.min_motion_m,
-                params.max_range_m,
-                params.min_threshold_m,
+                gate.initial_threshold_m,
+                gate.min_motion_m,
+                gate.max_range_m,
+                gate.min_threshold_m,
             )
-            .with_max_threshold(params.max_threshold_m),
+            .with_max_threshold(gate.max_threshold_m),
             last_keyframe: None,
             last_registered: None,
             downsampler: VoxelDownsampler::default(),
@@ -189,8 +62,26 @@ impl<const D: usize> ScanToMap<D> {
         }
     }
 
+    /// The same matcher with its dense grid (if it uses one) bounded to `max_cells` cells.
+    pub fn with_max_grid_cells(mut self, max_cells: usize) -> Self {
+        self.local_map = self.local_map.with_max_grid_cells(max_cells);
+        self
+    }
+
     pub fn params(&self) -> &ScanToMapParams {
         &self.params
+    }
+
+    /// Refuses `scan_sensor` predicted at `predicted` when the local map could not hold it
+    /// within its bound (only the dense grid has one); call before [`ScanToMap::register`].
+    pub fn reserve_for_scan(
+        &mut self,
+        scan_sensor: &[Point<D>],
+        predicted: &Rigid<D>,
+    ) -> Result<(), GridTooLarge> {
+        let max_correction_m = self.params.plausibility.max_correction_m;
+        self.local_map
+            .reserve_for_scan(scan_sensor, predicted, max_correction_m)
     }
 
     /// Registers `scan_sensor` (points in the sensor frame) given the predicted
@@ -198,8 +89,8 @@ impl<const D: usize> ScanToMap<D> {
     pub fn register(&mut self, scan_sensor: &[Point<D>], predicted: &Rigid<D>) -> Registered<D> {
         if let Some(last) = &self.last_registered {
             let moved = last.between(predicted);
-            if moved.translation.norm() < self.params.register_min_translation_m
-                && moved.rotation_angle() < self.params.register_min_rotation_rad
+            if moved.translation.norm() < self.params.registration.min_translation_m
+                && moved.rotation_angle() < self.params.registration.min_rotation_rad
             {
                 return Registered {
                     pose: *predicted,
@@ -212,15 +103,16 @@ impl<const D: usize> ScanToMap<D> {
         }
         let mut source = std::mem::take(&mut self.source_buffer);
         let mut insert = std::mem::take(&mut self.insert_buffer);
-        let insert_voxel_m = self.params.map_voxel_m * self.params.insert_voxel_fraction;
-        if self.params.two_stage_downsampling {
+        let voxels = self.params.voxels;
+        let insert_voxel_m = voxels.insert_voxel_m();
+        if voxels.two_stage_downsampling {
             self.downsampler
                 .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
             self.downsampler
-                .downsample_into(&insert, self.params.scan_voxel_m, &mut source);
+                .downsample_into(&insert, voxels.scan_voxel_m, &mut source);
         } else {
             self.downsampler
-                .downsample_into(scan_sensor, self.params.scan_voxel_m, &mut source);
+                .downsample_into(scan_sensor, voxels.scan_voxel_m, &mut source);
         }
         let first_scan = Registered {
             pose: *predicted,
@@ -229,23 +121,14 @@ impl<const D: usize> ScanToMap<D> {
             searched: false,
             seeded_by_search: false,
         };
-        let registered = match (self.params.neighbour_search, &self.target) {
-            (NeighbourSearch::KdTree, Some(target)) => {
-                self.align_to_map(&source, target, predicted)
-            }
-            (NeighbourSearch::VoxelNeighbourhood, _) if !self.map.is_empty() => {
-                self.align_to_map(&source, &self.map, predicted)
-            }
-            (NeighbourSearch::DenseGrid, _) if !self.grid.is_empty() => {
-                // The grid answers within the gate only, exactly what ICP keeps.
-                self.grid.search_radius_m = self.threshold.threshold_m();
-                self.align_to_map(&source, &self.grid, predicted)
-            }
-            _ => first_scan,
-        };
+        // The dense grid answers within the gate only, exactly what ICP keeps.
+        self.local_map.set_gate_m(self.threshold.threshold_m());
+        let registered = self
+            .align_to_local_map(&source, predicted)
+            .unwrap_or(first_scan);
         // A scan that fell back to the prediction is not trusted enough to shape the map.
         if !registered.fallback && self.is_keyframe(&registered.pose) {
-            if !self.params.two_stage_downsampling {
+            if !voxels.two_stage_downsampling {
                 self.downsampler
                     .downsample_into(scan_sensor, insert_voxel_m, &mut insert);
             }
@@ -262,6 +145,29 @@ impl<const D: usize> ScanToMap<D> {
         self.source_buffer.len()
     }
 
+    /// [`ScanToMap::align_to_map`] against the local map's target; None while it is empty.
+    fn align_to_local_map(
+        &self,
+        source: &[Point<D>],
+        predicted: &Rigid<D>,
+    ) -> Option<Registered<D>> {
+        match &self.local_map {
+            LocalMap::KdTree(index) => self.align_to_index(source, index, predicted),
+            LocalMap::VoxelNeighbourhood(index) => self.align_to_index(source, index, predicted),
+            LocalMap::DenseGrid(index) => self.align_to_index(source, index, predicted),
+        }
+    }
+
+    fn align_to_index<I: LocalMapIndex<D>>(
+        &self,
+        source: &[Point<D>],
+        index: &I,
+        predicted: &Rigid<D>,
+    ) -> Option<Registered<D>> {
+        let target = index.target()?;
+        Some(self.align_to_map(source, target, predicted))
+    }
+
     fn align_to_map<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
@@ -274,13 +180,14 @@ impl<const D: usize> ScanToMap<D> {
         };
         let prior = TranslationPrior {
             position: predicted.translation,
-            weight: self.params.translation_prior_weight,
+            weight: self.params.registration.translation_prior_weight,
         };
         let mut result = self.align_from(source, target, predicted, &prior, &icp_params);
-        if result.inlier_fraction < self.params.retry_inlier_fraction {
+        if result.inlier_fraction < self.params.retry.inlier_fraction {
             result = self.retry_yaw_seeds(source, target, predicted, &prior, &icp_params, result);
         }
-        let (max_m, max_rad) = (self.params.max_correction_m, self.params.max_correction_rad);
+        let limits = &self.params.plausibility;
+        let (max_m, max_rad) = (limits.max_correction_m, limits.max_correction_rad);
         let mut plausible = self.is_plausible(predicted, &result, max_m, max_rad);
         let c = &self.params.correlative;
         let (mut searched, mut seeded_by_search) = (false, false);
@@ -327,7 +234,7 @@ impl<const D: usize> ScanToMap<D> {
         allowed_rad: f64,
     ) -> bool {
         let correction = predicted.between(&result.transform);
-        result.inlier_fraction >= self.params.min_inlier_fraction
+        result.inlier_fraction >= self.params.plausibility.min_inlier_fraction
             && correction.translation.norm() <= allowed_m
             && correction.rotation_angle() <= allowed_rad
     }
@@ -365,10 +272,11 @@ impl<const D: usize> ScanToMap<D> {
         let seed = rigid_of(&found.pose);
         let prior = TranslationPrior {
             position: seed.translation,
-            weight: self.params.translation_prior_weight,
+            weight: self.params.registration.translation_prior_weight,
         };
         let candidate = self.align_from(source, target, &seed, &prior, icp_params);
-        let (max_m, max_rad) = (self.params.max_correction_m, self.params.max_correction_rad);
+        let limits = &self.params.plausibility;
+        let (max_m, max_rad) = (limits.max_correction_m, limits.max_correction_rad);
         if !self.is_plausible(&seed, &candidate, max_m, max_rad) {
             return None;
         }
@@ -381,16 +289,11 @@ impl<const D: usize> ScanToMap<D> {
     /// The likelihood field of the local map around `centre` for a search of `points`.
     fn likelihood_field(&self, points: &[[f64; 2]], centre: &Pose2) -> LikelihoodField {
         let c = &self.params.correlative;
-        if self.params.neighbour_search == NeighbourSearch::DenseGrid {
-            let map = self.grid.points().iter().map(|p| [p[0], p[1]]);
-            correlative::field_for_search(map, points, centre, c)
-        } else {
-            let map = self.map.points();
-            correlative::field_for_search(map.iter().map(|p| [p[0], p[1]]), points, centre, c)
-        }
+        let map = self.local_map.field_points();
+        correlative::field_for_search(map.iter().map(|p| [p[0], p[1]]), points, centre, c)
     }
 
-    /// ICP again from seeds turned by ±k·`retry_yaw_step_rad`; the fit with the most inliers.
+    /// ICP again from seeds turned by ±k·`retry.yaw_step_rad`; the fit with the most inliers.
     fn retry_yaw_seeds<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
@@ -400,9 +303,9 @@ impl<const D: usize> ScanToMap<D> {
         icp_params: &IcpParams,
         mut result: IcpResult<D>,
     ) -> IcpResult<D> {
-        for k in 1..=self.params.retry_yaw_steps {
+        for k in 1..=self.params.retry.yaw_steps {
             for sign in [-1.0, 1.0] {
-                let yaw = sign * k as f64 * self.params.retry_yaw_step_rad;
+                let yaw = sign * k as f64 * self.params.retry.yaw_step_rad;
                 let seed = predicted.compose(&yaw_rotation(yaw));
                 let candidate = self.align_from(source, target, &seed, prior, icp_params);
                 if candidate.inlier_fraction > result.inlier_fraction {
@@ -423,13 +326,12 @@ impl<const D: usize> ScanToMap<D> {
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
         let result = self.align_sparse_first(source, target, seed, prior, icp_params);
-        if self.params.refine_threshold_m <= 0.0
-            || self.params.refine_threshold_m >= icp_params.max_correspondence_m
-        {
+        let refine_threshold_m = self.params.registration.refine_threshold_m;
+        if refine_threshold_m <= 0.0 || refine_threshold_m >= icp_params.max_correspondence_m {
             return result;
         }
         let refine_params = IcpParams {
-            max_correspondence_m: self.params.refine_threshold_m,
+            max_correspondence_m: refine_threshold_m,
             ..*icp_params
         };
         let refined = align_with_prior(
@@ -445,7 +347,7 @@ impl<const D: usize> ScanToMap<D> {
         }
     }
 
-    /// ICP on every `sparse_stage_stride`-th source point first, then on all of them from
+    /// ICP on every `registration.sparse_stage_stride`-th source point first, then on all of them from
     /// there: when the seed is far off (the first frames, before the velocity is known), the
     /// long slide to the basin is paid on a fraction of the points.
     fn align_sparse_first<T: NearestNeighbours<D> + Sync>(
@@ -456,7 +358,7 @@ impl<const D: usize> ScanToMap<D> {
         prior: &TranslationPrior<D>,
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
-        let stride = self.params.sparse_stage_stride;
+        let stride = self.params.registration.sparse_stage_stride;
         if stride <= 1 || source.len() < 64 * stride {
             return align_with_prior(source, target, seed, Some(prior), icp_params);
         }
@@ -480,71 +382,19 @@ impl<const D: usize> ScanToMap<D> {
             None => true,
             Some(last) => {
                 let moved = last.between(pose);
-                moved.translation.norm() >= self.params.keyframe_translation_m
-                    || moved.rotation_angle() >= self.params.keyframe_rotation_rad
+                moved.translation.norm() >= self.params.keyframes.translation_m
+                    || moved.rotation_angle() >= self.params.keyframes.rotation_rad
             }
         }
     }
 
-    /// Adds the (already downsampled) scan at `pose` and refreshes the search structure.
-    /// With the kd-tree search, the map is pruned and its full tree rebuilt only every
-    /// `full_rebuild_keyframes` keyframes (both walk the whole map); the keyframes in between
-    /// go to the small tree of recent points.
+    /// Adds the (already downsampled) scan at `pose` to the local map, whose index does its
+    /// own upkeep.
     fn add_to_map(&mut self, insert_sensor: &[Point<D>], pose: &Rigid<D>) {
         let points_world = pose.transform_points(insert_sensor);
         self.last_keyframe = Some(*pose);
-        if self.params.neighbour_search == NeighbourSearch::DenseGrid {
-            self.add_to_grid(&points_world, pose);
-            return;
-        }
-        self.map.add_points(&points_world);
-        if self.params.neighbour_search != NeighbourSearch::KdTree {
-            self.map
-                .remove_far(&pose.translation, self.params.local_map_radius_m);
-            return;
-        }
-        self.keyframes_since_rebuild += 1;
-        match self.target.take() {
-            Some(target)
-                if self.keyframes_since_rebuild < self.params.full_rebuild_keyframes.max(1) =>
-            {
-                self.recent_points.extend_from_slice(&points_world);
-                self.target = Some(TwoTierTarget {
-                    full: target.full,
-                    recent: Some(KdTarget::new(self.recent_points.clone())),
-                });
-            }
-            _ => {
-                self.map
-                    .remove_far(&pose.translation, self.params.local_map_radius_m);
-                self.keyframes_since_rebuild = 0;
-                self.recent_points.clear();
-                self.target = Some(TwoTierTarget {
-                    full: KdTarget::new(self.map.points()),
-                    recent: None,
-                });
-            }
-        }
-    }
-
-    /// The dense-grid variant of [`ScanToMap::add_to_map`]: the points the voxel map keeps go
-    /// straight into the grid; pruning (and then a re-fill) only every
-    /// `full_rebuild_keyframes` keyframes, as it walks the whole map.
-    fn add_to_grid(&mut self, points_world: &[Point<D>], pose: &Rigid<D>) {
-        let mut kept = Vec::with_capacity(points_world.len());
-        self.map.add_points_into(points_world, Some(&mut kept));
-        self.grid.extend(&kept);
-        self.keyframes_since_rebuild += 1;
-        if self.keyframes_since_rebuild >= self.params.full_rebuild_keyframes.max(1) {
-            self.keyframes_since_rebuild = 0;
-            if self
-                .map
-                .remove_far(&pose.translation, self.params.local_map_radius_m)
-            {
-                self.grid.clear();
-                self.grid.extend(&self.map.points());
-            }
-        }
+        self.local_map
+            .insert_keyframe(&points_world, &pose.translation);
     }
 
     /// The current gate (m).
@@ -553,7 +403,7 @@ impl<const D: usize> ScanToMap<D> {
     }
 
     pub fn map_points(&self) -> Vec<Point<D>> {
-        self.map.points()
+        self.local_map.map_points()
     }
 }
 
@@ -583,35 +433,6 @@ fn yaw_rotation<const D: usize>(yaw: f64) -> Rigid<D> {
     t.rotation[(1, 0)] = s;
     t.rotation[(1, 1)] = c;
     t
-}
-
-/// The local map as a kd-tree over all of it (rebuilt now and then) plus one over the points
-/// added since (rebuilt at every keyframe, small): the nearest neighbour is the nearer of the two.
-pub struct TwoTierTarget<const D: usize> {
-    full: KdTarget<D>,
-    recent: Option<KdTarget<D>>,
-}
-
-impl<const D: usize> NearestNeighbours<D> for TwoTierTarget<D> {
-    fn nearest(&self, query: &Point<D>) -> Option<(&Point<D>, f64)> {
-        let a = self.full.nearest(query);
-        let b = self.recent.as_ref().and_then(|r| r.nearest(query));
-        match (a, b) {
-            (Some(a), Some(b)) => Some(if b.1 < a.1 { b } else { a }),
-            (a, b) => a.or(b),
-        }
-    }
-
-    fn nearest_with_margin(&self, query: &Point<D>) -> Option<(&Point<D>, f64, f64)> {
-        let a = self.full.nearest_two(query);
-        let b = self.recent.as_ref().and_then(|r| r.nearest_two(query));
-        match (a, b) {
-            // The margin is the second-nearest over both trees.
-            (Some(a), Some(b)) if b.1 < a.1 => Some((b.0, b.1, b.2.min(a.1))),
-            (Some(a), Some(b)) => Some((a.0, a.1, a.2.min(b.1))),
-            (a, b) => a.or(b),
-        }
-    }
 }
 
 #[cfg(test)]

@@ -9,7 +9,8 @@ use crate::geometry::{Point, Rigid2};
 use crate::loop_closing::close_loops_2d;
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
-use crate::matching::{NeighbourSearch, OdometryCalibration, OdometryCorrection, ScanToMap};
+use crate::matching::grid::GridTooLarge;
+use crate::matching::{OdometryCalibration, OdometryCorrection, ScanToMap};
 use crate::outputs::report::{RunReport, StageTimer, write_report};
 pub use crate::outputs::results::SlamRun;
 use crate::outputs::results::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED};
@@ -212,59 +213,16 @@ fn check_time_stamps(data: &Dataset2d, sync_times_s: &[f64]) -> Result<()> {
     }
 }
 
-/// The area the scan matcher's dense grid must cover so far: it is dense over the bounding
-/// box of the map points (plus a margin), so a corrupt range or pose would make it allocate
-/// without bound. Checked before each scan joins the matcher, against
-/// `mapping.max_map_cells`.
-struct MatcherExtent {
-    lo: [f64; 2],
-    hi: [f64; 2],
-    /// A registered pose lies within this (m) of its prediction (else the prediction is kept).
-    max_correction_m: f64,
-    cell_m: f64,
-    max_cells: usize,
-}
-
-/// The dense grid's growth margin (cells, each side), see `matching::grid`.
-const MATCHER_GRID_MARGIN_CELLS: f64 = 64.0;
-
-impl MatcherExtent {
-    fn new(config: &Config) -> Self {
-        Self {
-            lo: [f64::INFINITY; 2],
-            hi: [f64::NEG_INFINITY; 2],
-            max_correction_m: config.matching.max_correction_m,
-            cell_m: config.matching.map_voxel_m,
-            max_cells: config.mapping.max_map_cells,
-        }
-    }
-
-    /// Grows the extent by the disc any point of `scan_robot` can reach from `predicted`
-    /// (ICP may turn the scan about the prediction and move it by `max_correction_m`);
-    /// refuses scan `i` when the grid over it would exceed the cell limit.
-    fn include(&mut self, i: usize, scan_robot: &[Point<2>], predicted: &Rigid2) -> Result<()> {
-        let reach_m =
-            scan_robot.iter().map(|p| p.norm()).fold(0.0, f64::max) + self.max_correction_m;
-        let centre = [predicted.x(), predicted.y()];
-        for ((lo, hi), c) in self.lo.iter_mut().zip(&mut self.hi).zip(centre) {
-            *lo = lo.min(c - reach_m);
-            *hi = hi.max(c + reach_m);
-        }
-        let side = |axis: usize| {
-            (self.hi[axis] - self.lo[axis]) / self.cell_m + 2.0 * MATCHER_GRID_MARGIN_CELLS + 1.0
-        };
-        let cells = side(0) * side(1);
-        if cells <= self.max_cells as f64 {
-            return Ok(());
-        }
-        let [x, y, yaw] = predicted.to_xy_yaw();
-        Err(Error::msg(format!(
-            "scan {i} at predicted pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: the scan \
-             matcher's grid would need {cells:.3e} cells at {} m, more than \
-             mapping.max_map_cells = {} (check that scan's pose and ranges, or raise the limit)",
-            self.cell_m, self.max_cells
-        )))
-    }
+/// The error of a scan the matcher's dense grid refused to plan for (see
+/// [`ScanToMap::reserve_for_scan`]): a corrupt range or pose, or a limit too small for the log.
+fn grid_too_large(i: usize, predicted: &Rigid2, e: &GridTooLarge) -> Error {
+    let [x, y, yaw] = predicted.to_xy_yaw();
+    Error::msg(format!(
+        "scan {i} at predicted pose x = {x} m, y = {y} m, yaw = {yaw:.3} rad: the scan \
+         matcher's grid would need {:.3e} cells at {} m, more than \
+         mapping.max_map_cells = {} (check that scan's pose and ranges, or raise the limit)",
+        e.cells, e.cell_m, e.max_cells
+    ))
 }
 
 /// Scan-to-map ICP seeded by the (online-calibrated) odometry increment.
@@ -276,9 +234,8 @@ pub fn match_scans(
     bar: &indicatif::ProgressBar,
     mut on_pose: impl FnMut(usize, &Rigid2),
 ) -> Result<MatchedScans> {
-    let mut extent = (config.matching.neighbour_search == NeighbourSearch::DenseGrid)
-        .then(|| MatcherExtent::new(config));
-    let mut matcher = ScanToMap::<2>::new(config.matching);
+    let mut matcher =
+        ScanToMap::<2>::new(config.matching).with_max_grid_cells(config.mapping.max_map_cells);
     let mut calibration = OdometryCalibration::new(config.prediction);
     let mut poses: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
     let mut fallbacks = 0;
@@ -291,9 +248,9 @@ pub fn match_scans(
             0 => odometry[0],
             _ => poses[i - 1].compose(&calibration.correct(&odometry[i - 1].between(&odometry[i]))),
         };
-        if let Some(extent) = &mut extent {
-            extent.include(i, scan, &predicted)?;
-        }
+        matcher
+            .reserve_for_scan(scan, &predicted)
+            .map_err(|e| grid_too_large(i, &predicted, &e))?;
         let registered = matcher.register(scan, &predicted);
         matcher.update_threshold(&predicted, &registered.pose);
         fallbacks += registered.fallback as usize;

@@ -6,7 +6,8 @@ use crate::dataset::kitti::KITTI_VERTICAL_ANGLE_OFFSET_DEG;
 use crate::loop_closing::LoopClosureConfig;
 use crate::maps::bev::BevParams;
 use crate::matching::{
-    CorrelativeParams, IcpParams, NeighbourSearch, RobustKernel, ScanToMapParams,
+    CorrelativeParams, GateParams, IcpParams, KeyframeParams, NeighbourSearch, PlausibilityParams,
+    RegistrationParams, RetryParams, RobustKernel, ScanToMapParams, VoxelParams,
 };
 use serde::{Deserialize, Serialize};
 
@@ -45,46 +46,59 @@ impl Default for KittiConfig {
             min_range_m: 0.0,
             max_range_m,
             registration: ScanToMapParams {
-                map_voxel_m,
-                // KISS-ICP: registration points on a 1.5-voxel grid, map points on 0.5.
-                scan_voxel_m: 1.5 * map_voxel_m,
-                insert_voxel_fraction: 0.5,
-                two_stage_downsampling: true,
-                max_points_per_voxel,
-                map_min_point_spacing_m: (map_voxel_m * map_voxel_m / max_points_per_voxel as f64)
-                    .sqrt(),
                 neighbour_search: NeighbourSearch::KdTree,
-                // Constant-velocity predictions carry no independent measurement.
-                translation_prior_weight: 0.0,
-                local_map_radius_m: max_range_m,
+                voxels: VoxelParams {
+                    map_voxel_m,
+                    // KISS-ICP: registration points on a 1.5-voxel grid, map points on 0.5.
+                    scan_voxel_m: 1.5 * map_voxel_m,
+                    insert_voxel_fraction: 0.5,
+                    two_stage_downsampling: true,
+                    max_points_per_voxel,
+                    map_min_point_spacing_m: (map_voxel_m * map_voxel_m
+                        / max_points_per_voxel as f64)
+                        .sqrt(),
+                    local_map_radius_m: max_range_m,
+                },
                 // Every scan joins the map.
-                keyframe_translation_m: 0.0,
-                keyframe_rotation_rad: 0.0,
-                full_rebuild_keyframes: 1,
-                register_min_translation_m: 0.0,
-                register_min_rotation_rad: 0.0,
-                refine_threshold_m: 0.0,
-                // First ICP on every 8th point: on 01 frame 1 (no velocity yet, highway speed)
-                // the slide to the basin took 75 full iterations, a third of the run.
-                sparse_stage_stride: 8,
-                retry_inlier_fraction: 0.0,
-                retry_yaw_step_rad: 0.04,
-                retry_yaw_steps: 3,
+                keyframes: KeyframeParams {
+                    translation_m: 0.0,
+                    rotation_rad: 0.0,
+                    full_rebuild_keyframes: 1,
+                },
+                registration: RegistrationParams {
+                    min_translation_m: 0.0,
+                    min_rotation_rad: 0.0,
+                    // Constant-velocity predictions carry no independent measurement.
+                    translation_prior_weight: 0.0,
+                    refine_threshold_m: 0.0,
+                    // First ICP on every 8th point: on 01 frame 1 (no velocity yet, highway
+                    // speed) the slide to the basin took 75 full iterations, a third of the run.
+                    sparse_stage_stride: 8,
+                },
+                retry: RetryParams {
+                    inlier_fraction: 0.0,
+                    yaw_step_rad: 0.04,
+                    yaw_steps: 3,
+                },
                 // The correlative search is 2D only.
                 correlative: CorrelativeParams {
                     enabled: false,
                     ..CorrelativeParams::default()
                 },
-                // Our gate is 3σ: KISS-ICP's initial σ = 2 m.
-                initial_threshold_m: 3.0 * 2.0,
-                min_threshold_m: 0.0,
-                max_threshold_m: 1.5,
-                min_motion_m: 0.1,
-                max_range_m,
+                gate: GateParams {
+                    // Our gate is 3σ: KISS-ICP's initial σ = 2 m.
+                    initial_threshold_m: 3.0 * 2.0,
+                    min_threshold_m: 0.0,
+                    max_threshold_m: 1.5,
+                    min_motion_m: 0.1,
+                    max_range_m,
+                },
                 // Only absurd results fall back to the prediction.
-                min_inlier_fraction: 0.05,
-                max_correction_m: 10.0,
-                max_correction_rad: 0.5,
+                plausibility: PlausibilityParams {
+                    min_inlier_fraction: 0.05,
+                    max_correction_m: 10.0,
+                    max_correction_rad: 0.5,
+                },
                 icp: IcpParams {
                     max_iterations: 500,
                     max_correspondence_m: 6.0,

@@ -223,12 +223,10 @@ fn keyframe_of(pose_index: usize, points: &[Point<3>], config: &KittiConfig) -> 
         .copied()
         .collect();
     let registration = &config.registration;
-    let target_points = crate::matching::voxel_downsample(
-        &cropped,
-        registration.map_voxel_m * registration.insert_voxel_fraction,
-    );
+    let target_points =
+        crate::matching::voxel_downsample(&cropped, registration.voxels.insert_voxel_m());
     let source_points =
-        crate::matching::voxel_downsample(&target_points, registration.scan_voxel_m);
+        crate::matching::voxel_downsample(&target_points, registration.voxels.scan_voxel_m);
     KeyframeScan {
         pose_index,
         target_points,

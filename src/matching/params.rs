@@ -1,0 +1,309 @@
+//! Parameters of [`crate::matching::ScanToMap`] (the `[matching]` section, and
+//! `[kitti.registration]` for 3D), one struct per concern so each sub-section of the TOML
+//! holds the keys of one decision. Defaults suit a 2D indoor laser (see
+//! `pipeline::kitti::config` for the 3D ones).
+
+use crate::matching::correlative::CorrelativeParams;
+use crate::matching::icp::IcpParams;
+use crate::matching::voxel::NeighbourSearch;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of [`crate::matching::ScanToMap`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanToMapParams {
+    /// How correspondences are found in the map.
+    pub neighbour_search: NeighbourSearch,
+    /// The local map's voxels and the scan's downsampling.
+    pub voxels: VoxelParams,
+    /// When a scan joins the local map.
+    pub keyframes: KeyframeParams,
+    /// When and how a scan is registered.
+    pub registration: RegistrationParams,
+    /// The adaptive correspondence gate.
+    pub gate: GateParams,
+    /// When a registration is rejected in favour of the prediction.
+    pub plausibility: PlausibilityParams,
+    /// ICP retried from seeds turned about the vertical axis.
+    pub retry: RetryParams,
+    /// The correlative seed search (2D), which replaces the yaw retries when enabled.
+    pub correlative: CorrelativeParams,
+    /// ICP settings (its gate is replaced by the adaptive threshold each scan).
+    pub icp: IcpParams,
+}
+
+impl Default for ScanToMapParams {
+    fn default() -> Self {
+        Self {
+            neighbour_search: NeighbourSearch::DenseGrid,
+            voxels: VoxelParams::default(),
+            keyframes: KeyframeParams::default(),
+            registration: RegistrationParams::default(),
+            gate: GateParams::default(),
+            plausibility: PlausibilityParams::default(),
+            retry: RetryParams::default(),
+            correlative: CorrelativeParams::default(),
+            icp: IcpParams {
+                reuse_correspondences: true,
+                ..IcpParams::default()
+            },
+        }
+    }
+}
+
+/// The local map's voxels and the scan's downsampling (`[matching.voxels]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct VoxelParams {
+    /// Voxel size (m) of the local map.
+    pub map_voxel_m: f64,
+    /// Voxel size (m) the scan is downsampled to before it is registered.
+    pub scan_voxel_m: f64,
+    /// Points kept per map voxel.
+    pub max_points_per_voxel: usize,
+    /// Map voxels farther than this from the sensor are dropped (m).
+    pub local_map_radius_m: f64,
+    /// Scans join the map downsampled to this fraction of `map_voxel_m` (KISS-ICP: 0.5, so a
+    /// map voxel can hold several points; 1 = one point per map voxel per scan).
+    pub insert_voxel_fraction: f64,
+    /// Downsample the registration source from the map-insert points instead of the raw scan
+    /// (KISS-ICP's two-stage voxelisation: cheaper on 120k-point scans, same voxel size).
+    pub two_stage_downsampling: bool,
+    /// A point closer than this (m) to one already in its map voxel is not added; 0 = off
+    /// (KISS-ICP uses √(map_voxel_m² / max_points_per_voxel)).
+    pub map_min_point_spacing_m: f64,
+}
+
+impl Default for VoxelParams {
+    fn default() -> Self {
+        Self {
+            map_voxel_m: 0.05,
+            scan_voxel_m: 0.1,
+            max_points_per_voxel: 1,
+            local_map_radius_m: 50.0,
+            insert_voxel_fraction: 1.0,
+            two_stage_downsampling: false,
+            map_min_point_spacing_m: 0.0,
+        }
+    }
+}
+
+impl VoxelParams {
+    /// The voxel size (m) a scan is downsampled to before it joins the map.
+    pub fn insert_voxel_m(&self) -> f64 {
+        self.map_voxel_m * self.insert_voxel_fraction
+    }
+}
+
+/// When a scan joins the local map (`[matching.keyframes]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct KeyframeParams {
+    /// A scan joins the map once the robot moved this far since the last one that did (m) ...
+    pub translation_m: f64,
+    /// ... or turned this much (rad).
+    pub rotation_rad: f64,
+    /// The kd-tree over the whole local map is rebuilt every this many keyframes; keyframes in
+    /// between go to a small kd-tree of recent points searched alongside it (1 = rebuild at
+    /// every keyframe). Rebuilding a large map at every keyframe dominates the 2D run time.
+    pub full_rebuild_keyframes: usize,
+}
+
+impl Default for KeyframeParams {
+    fn default() -> Self {
+        Self {
+            translation_m: 0.1,
+            rotation_rad: 0.05,
+            full_rebuild_keyframes: 10,
+        }
+    }
+}
+
+/// When and how a scan is registered (`[matching.registration]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegistrationParams {
+    /// A scan is registered only once the prediction moved this far (m) from the last
+    /// registered scan ...; in between, the prediction (odometry) is trusted: over a few
+    /// centimetres it is accurate to millimetres, and ICP is the pipeline's main cost.
+    pub min_translation_m: f64,
+    /// ... or turned this much (rad). Both 0: register every scan.
+    pub min_rotation_rad: f64,
+    /// Weight of the prediction's position as one more ICP pair, in perfectly fitting pairs
+    /// (0 = off; see [`crate::matching::icp::align_with_prior`]). The 2D robot's odometry
+    /// measures distance well, and a corridor gives point-to-point ICP nothing to hold on to
+    /// along it.
+    pub translation_prior_weight: f64,
+    /// After the adaptive-gate ICP, refine once more with the gate capped at this (m), so
+    /// the final fit uses only close pairs (0 = off). The wide first stage captures large
+    /// prediction errors; the narrow one removes the pull of far, wrong pairs.
+    pub refine_threshold_m: f64,
+    /// Before ICP on the whole (downsampled) scan, run it on every this-many-th point
+    /// (1 = off; only for scans of at least 64 × this many points).
+    pub sparse_stage_stride: usize,
+}
+
+impl Default for RegistrationParams {
+    fn default() -> Self {
+        Self {
+            min_translation_m: 0.05,
+            min_rotation_rad: 0.02,
+            translation_prior_weight: 5.0,
+            refine_threshold_m: 0.1,
+            sparse_stage_stride: 1,
+        }
+    }
+}
+
+/// The adaptive correspondence gate (`[matching.gate]`, see
+/// [`crate::matching::AdaptiveThreshold`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct GateParams {
+    /// Correspondence gate (m) before the adaptive threshold has data.
+    pub initial_threshold_m: f64,
+    /// Smallest gate the adaptive threshold may return (m).
+    pub min_threshold_m: f64,
+    /// Largest gate the adaptive threshold may return (m); 0 = no bound.
+    pub max_threshold_m: f64,
+    /// Prediction errors below this (m) do not feed the adaptive threshold.
+    pub min_motion_m: f64,
+    /// Sensor range (m) used to weigh rotation errors in the adaptive threshold.
+    pub max_range_m: f64,
+}
+
+impl Default for GateParams {
+    fn default() -> Self {
+        Self {
+            initial_threshold_m: 0.5,
+            min_threshold_m: 0.1,
+            max_threshold_m: 0.0,
+            min_motion_m: 0.01,
+            max_range_m: 20.0,
+        }
+    }
+}
+
+/// When a registration is rejected in favour of the prediction (`[matching.plausibility]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlausibilityParams {
+    /// Results with fewer inliers than this fraction of the scan fall back to the prediction.
+    pub min_inlier_fraction: f64,
+    /// Results farther than this (m) from the prediction fall back to it ...
+    pub max_correction_m: f64,
+    /// ... or turned more than this (rad) away from it.
+    pub max_correction_rad: f64,
+}
+
+impl Default for PlausibilityParams {
+    fn default() -> Self {
+        Self {
+            min_inlier_fraction: 0.3,
+            max_correction_m: 0.5,
+            max_correction_rad: 0.35,
+        }
+    }
+}
+
+/// ICP retried from seeds turned about the vertical axis (`[matching.retry]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, documented::DocumentedFields)]
+#[serde(default, deny_unknown_fields)]
+pub struct RetryParams {
+    /// When the fit keeps fewer inliers than this fraction, the seed is doubted and ICP is
+    /// retried from seeds turned by ±k·`yaw_step_rad` (k = 1..=`yaw_steps`) about the vertical
+    /// axis; the fit with the most inliers wins (0 = never retry). Fast turns make odometry
+    /// yaw unreliable by several degrees, which a single seed cannot recover from.
+    pub inlier_fraction: f64,
+    /// Yaw step (rad) between retry seeds.
+    pub yaw_step_rad: f64,
+    /// Retry seeds on each side of the prediction.
+    pub yaw_steps: usize,
+}
+
+impl Default for RetryParams {
+    fn default() -> Self {
+        Self {
+            inlier_fraction: 0.9,
+            yaw_step_rad: 0.04,
+            yaw_steps: 3,
+        }
+    }
+}
+
+/// Keys of the flat `[matching]` layout before the sub-sections, with the sub-section and
+/// key each moved to: a config written for the old layout gets told where a key went.
+pub const MOVED_KEYS: &[(&str, &str, &str)] = &[
+    ("map_voxel_m", "voxels", "map_voxel_m"),
+    ("scan_voxel_m", "voxels", "scan_voxel_m"),
+    ("max_points_per_voxel", "voxels", "max_points_per_voxel"),
+    ("local_map_radius_m", "voxels", "local_map_radius_m"),
+    ("insert_voxel_fraction", "voxels", "insert_voxel_fraction"),
+    ("two_stage_downsampling", "voxels", "two_stage_downsampling"),
+    (
+        "map_min_point_spacing_m",
+        "voxels",
+        "map_min_point_spacing_m",
+    ),
+    ("keyframe_translation_m", "keyframes", "translation_m"),
+    ("keyframe_rotation_rad", "keyframes", "rotation_rad"),
+    (
+        "full_rebuild_keyframes",
+        "keyframes",
+        "full_rebuild_keyframes",
+    ),
+    (
+        "register_min_translation_m",
+        "registration",
+        "min_translation_m",
+    ),
+    (
+        "register_min_rotation_rad",
+        "registration",
+        "min_rotation_rad",
+    ),
+    (
+        "translation_prior_weight",
+        "registration",
+        "translation_prior_weight",
+    ),
+    ("refine_threshold_m", "registration", "refine_threshold_m"),
+    ("sparse_stage_stride", "registration", "sparse_stage_stride"),
+    ("initial_threshold_m", "gate", "initial_threshold_m"),
+    ("min_threshold_m", "gate", "min_threshold_m"),
+    ("max_threshold_m", "gate", "max_threshold_m"),
+    ("min_motion_m", "gate", "min_motion_m"),
+    ("max_range_m", "gate", "max_range_m"),
+    ("min_inlier_fraction", "plausibility", "min_inlier_fraction"),
+    ("max_correction_m", "plausibility", "max_correction_m"),
+    ("max_correction_rad", "plausibility", "max_correction_rad"),
+    ("retry_inlier_fraction", "retry", "inlier_fraction"),
+    ("retry_yaw_step_rad", "retry", "yaw_step_rad"),
+    ("retry_yaw_steps", "retry", "yaw_steps"),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use documented::DocumentedFields;
+
+    /// Every moved key names a key its sub-section has, and none is still a key of the
+    /// section itself.
+    #[test]
+    fn moved_keys_point_at_real_keys() {
+        for (old, sub, new) in MOVED_KEYS {
+            let fields = match *sub {
+                "voxels" => VoxelParams::FIELD_NAMES,
+                "keyframes" => KeyframeParams::FIELD_NAMES,
+                "registration" => RegistrationParams::FIELD_NAMES,
+                "gate" => GateParams::FIELD_NAMES,
+                "plausibility" => PlausibilityParams::FIELD_NAMES,
+                "retry" => RetryParams::FIELD_NAMES,
+                other => panic!("{other}"),
+            };
+            assert!(fields.contains(new), "{sub}.{new}");
+            assert!(ScanToMapParams::FIELD_NAMES.contains(sub), "{sub}");
+            assert!(!ScanToMapParams::FIELD_NAMES.contains(old), "{old}");
+        }
+    }
+}
