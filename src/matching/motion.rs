@@ -75,6 +75,11 @@ pub struct PredictionConfig {
     /// (`matching::degeneracy`; 0.5 in a room, near 0 in a corridor): along a corridor ICP
     /// only repeats its seed, or pairs points short of the true motion.
     pub calibration_min_forward_information: f64,
+    /// The forward scale starts from this many metres (m) of error-free driving, forgotten
+    /// like the real intervals: it stays near zero until the robot has driven several times
+    /// this far, so the first intervals of a run (the local map still one scan) cannot set
+    /// it (freiburg-101's first interval alone said −20 %).
+    pub calibration_forward_prior_m: f64,
 }
 
 impl Default for PredictionConfig {
@@ -87,6 +92,7 @@ impl Default for PredictionConfig {
             calibration_max_forward_error_m: 0.1,
             calibration_max_coefficient: 0.2,
             calibration_min_forward_information: 0.2,
+            calibration_forward_prior_m: 10.0,
         }
     }
 }
@@ -120,9 +126,10 @@ pub struct OdometryCalibration {
     /// Normal equations of the yaw model (a, b).
     yaw_normal: Matrix2<f64>,
     yaw_rhs: Vector2<f64>,
-    /// Normal equation of the forward model (c).
-    forward_normal: f64,
-    forward_rhs: f64,
+    /// The forward model (c) as a ratio: forward distance error over distance driven (m),
+    /// both forgotten alike.
+    forward_distance_m: f64,
+    forward_error_m: f64,
     correction: OdometryCorrection,
     /// Intervals learned from / rejected by the error gates.
     pub learned: usize,
@@ -139,8 +146,9 @@ impl OdometryCalibration {
             config,
             yaw_normal: Matrix2::identity() * PRIOR_WEIGHT,
             yaw_rhs: Vector2::zeros(),
-            forward_normal: PRIOR_WEIGHT,
-            forward_rhs: 0.0,
+            // Pseudo-data: this far driven without error, forgotten like real data.
+            forward_distance_m: config.calibration_forward_prior_m,
+            forward_error_m: 0.0,
             correction: OdometryCorrection::default(),
             learned: 0,
             rejected: 0,
@@ -192,10 +200,12 @@ impl OdometryCalibration {
             prior + (self.yaw_normal - prior) * keep + regressors * regressors.transpose();
         self.yaw_rhs = self.yaw_rhs * keep + regressors * yaw_residual;
         if forward_information >= self.config.calibration_min_forward_information {
-            self.forward_normal =
-                PRIOR_WEIGHT + (self.forward_normal - PRIOR_WEIGHT) * keep + odo_forward_m.powi(2);
-            self.forward_rhs =
-                self.forward_rhs * keep + odo_forward_m * (reg_forward_m - odo_forward_m);
+            // Weighted least squares of (reg − odo) = c · odo with weights 1 / |odo|: each
+            // metre counts once, so one long interval of a sparse log (scans a metre apart)
+            // does not outweigh the pseudo-data the way its squared length would.
+            self.forward_distance_m = self.forward_distance_m * keep + odo_forward_m.abs();
+            self.forward_error_m = self.forward_error_m * keep
+                + (reg_forward_m - odo_forward_m) * odo_forward_m.signum();
         }
         let bound = self.config.calibration_max_coefficient;
         let yaw_fit = self
@@ -206,7 +216,8 @@ impl OdometryCalibration {
             yaw_per_rad: yaw_fit.x.clamp(-bound, bound),
             yaw_per_m: yaw_fit.y.clamp(-bound, bound),
             forward_scale: match self.config.calibrate_forward_scale {
-                true => (self.forward_rhs / self.forward_normal).clamp(-bound, bound),
+                true => (self.forward_error_m / self.forward_distance_m.max(f64::MIN_POSITIVE))
+                    .clamp(-bound, bound),
                 false => 0.0,
             },
         };
@@ -306,7 +317,7 @@ mod tests {
         };
         let learn = |forward_information: f64| {
             let mut calibration = OdometryCalibration::new(config);
-            for k in 0..500 {
+            for k in 0..3000 {
                 let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
                 let odometry = Rigid2::from_xy_yaw(0.1, 0.0, yaw_rad);
                 calibration.observe(&odometry, &truth.apply(&odometry), forward_information);
