@@ -27,7 +27,8 @@ Karto's output is its graph (the processed scans). The trajectory written for ev
 the log (TUM, at the scan's logged ipc_timestamp, the same stamps as gridslam's) is the final,
 optimised pose of the last processed scan composed with the odometry motion since it (what the
 node's map->odom transform gives, on the final graph), converted from the laser to the robot
-frame with the log's per-scan laser offset.
+frame with the log's per-scan laser offset. The processed scans alone go to
+`karto.keyframes.tum` beside it (kept with --work).
 
 Usage:
   scripts/karto_side_by_side.py [--gridslam BIN] [--logs NAME|LOG,GT ...] [--work DIR]
@@ -269,6 +270,14 @@ def run_karto(log_path, out_tum, which="node"):
             laser_map = compose(final[k], between(scans[key_index]["laser"], s["laser"]))
             robot_map = compose(laser_map, between(s["laser"], s["robot"]))
             x, y, yaw = robot_map
+            out.write(f"{s['stamp']} {x:.6f} {y:.6f} 0 0 0 {math.sin(yaw / 2):.9f} "
+                      f"{math.cos(yaw / 2):.9f}\n")
+    # The processed scans alone (Karto's graph nodes), for scoring without the odometry
+    # composition in between.
+    with open(os.path.splitext(out_tum)[0] + ".keyframes.tum", "w") as out:
+        for (i, _), pose in zip(processed, final):
+            s = scans[i]
+            x, y, yaw = compose(pose, between(s["laser"], s["robot"]))
             out.write(f"{s['stamp']} {x:.6f} {y:.6f} 0 0 0 {math.sin(yaw / 2):.9f} "
                       f"{math.cos(yaw / 2):.9f}\n")
     print(json.dumps({"scans": len(scans), "processed": len(processed),
