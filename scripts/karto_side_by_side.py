@@ -32,6 +32,7 @@ frame with the log's per-scan laser offset. The processed scans alone go to
 
 Usage:
   scripts/karto_side_by_side.py [--gridslam BIN] [--logs NAME|LOG,GT ...] [--work DIR]
+      [--repeats N] [--seed N] [--karto-settings node|package]
       NAME: intel, aces, mit-csail (raw log scored against its GMapping reference with
       `gridslam eval ate REF TRAJ --raw RAW`) or seattle, orebro, edmonton, freiburg-101,
       acapulco, belgioioso (`gridslam simulate --from-log` at --seed, scored against its
@@ -303,6 +304,13 @@ def timed(cmd, time_file, log_file):
     return rc == 0, wall, peak
 
 
+def summarise(runs):
+    """(all ok, median wall s, largest peak MB) of timed() results."""
+    walls = sorted(w for _, w, _ in runs)
+    peaks = [m for _, _, m in runs if m is not None]
+    return all(ok for ok, _, _ in runs), walls[len(walls) // 2], max(peaks) if peaks else None
+
+
 def ate(bin_, gt, est, raw, err_file):
     cmd = [bin_, "eval", "ate", gt, est, "--json"] + (["--raw", raw] if raw else [])
     with open(err_file, "a") as err:
@@ -352,6 +360,8 @@ def main():
     ap.add_argument("--logs", nargs="+", default=DEFAULT_LOGS,
                     help="log names or LOG,GROUND_TRUTH pairs (default: %(default)s)")
     ap.add_argument("--work", help="keep runs here (default: a temporary directory, removed)")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="runs of each program per log, interleaved; the median time (default 1)")
     ap.add_argument("--seed", type=int, default=1, help="simulation seed (default 1)")
     ap.add_argument("--data", default=os.environ.get("GRIDSLAM_DATA",
                                                      os.path.join(REPO, "..", "shared", "datasets")))
@@ -378,6 +388,8 @@ def main():
         sys.exit(MISSING_YAG)
     if not os.access("/usr/bin/time", os.X_OK):
         sys.exit("error: /usr/bin/time missing (apt-get install time)")
+    if args.repeats < 1:
+        sys.exit("error: --repeats must be at least 1")
     bin_ = os.path.abspath(args.gridslam)
     if not os.access(bin_, os.X_OK):
         sys.exit(f"error: gridslam binary {bin_} not found (cargo build --release, or --gridslam BIN)")
@@ -393,14 +405,20 @@ def main():
             d = os.path.join(work, name)
             shutil.rmtree(d, ignore_errors=True)
             os.makedirs(d)
-            g_ok, g_s, g_mb = timed([bin_, "run", log, "--out", os.path.join(d, "gridslam"), "--quiet"],
-                                    os.path.join(d, "gridslam_time.txt"), os.path.join(d, "gridslam.log"))
+            # Interleaved repeats (gridslam, Karto, gridslam, ...): the median wall time of
+            # each, the largest peak RSS; the trajectories (deterministic) of the last run.
+            g_runs, k_runs = [], []
+            k_tum = os.path.join(d, "karto.tum")
+            for _ in range(args.repeats):
+                g_runs.append(timed([bin_, "run", log, "--out", os.path.join(d, "gridslam"), "--quiet"],
+                                    os.path.join(d, "gridslam_time.txt"), os.path.join(d, "gridslam.log")))
+                k_runs.append(timed([sys.executable, os.path.abspath(__file__), "--karto-only", log, k_tum,
+                                     "--karto-settings", args.karto_settings],
+                                    os.path.join(d, "karto_time.txt"), os.path.join(d, "karto.log")))
+            g_ok, g_s, g_mb = summarise(g_runs)
+            k_ok, k_s, k_mb = summarise(k_runs)
             g_ate = ate(bin_, gt, os.path.join(d, "gridslam", "trajectory_optimized.tum"), raw,
                         os.path.join(d, "eval.log")) if g_ok else None
-            k_tum = os.path.join(d, "karto.tum")
-            k_ok, k_s, k_mb = timed([sys.executable, os.path.abspath(__file__), "--karto-only", log, k_tum,
-                                     "--karto-settings", args.karto_settings],
-                                    os.path.join(d, "karto_time.txt"), os.path.join(d, "karto.log"))
             k_ate = ate(bin_, gt, k_tum, raw, os.path.join(d, "eval.log")) if k_ok else None
             scans = processed = None
             try:
@@ -428,6 +446,10 @@ def main():
                   f'{fmt(r["g_s"], ".1f")} | {fmt(r["g_mb"], ".0f")} | '
                   f'{fmt(r["k_ate"], ".3f", r["k_ok"])} | {fmt(r["k_s"], ".1f")} | '
                   f'{fmt(r["k_mb"], ".0f")} | {fmt(ratio, ".2f")} |')
+        print(f"\nKarto: yag-slam, --karto-settings {args.karto_settings}; seconds: wall time of the "
+              f"whole process (Karto: python start, imports, log reading included), median of "
+              f"{args.repeats} interleaved run(s); MB: peak RSS (/usr/bin/time -v); ATE: gridslam "
+              f"trajectory_optimized.tum and Karto's trajectory, `gridslam eval ate`.")
         if any(not (r["g_ok"] and r["k_ok"]) for r in rows):
             print("(failed runs: " + (f"see the logs under {work})" if args.work
                                        else "rerun with --work DIR to keep their logs)"),
