@@ -227,6 +227,14 @@ pub struct RetryParams {
     pub yaw_step_rad: f64,
     /// Retry seeds on each side of the prediction.
     pub yaw_steps: usize,
+    /// Try ±1 step first and go on, one step at a time, only along the side that improved
+    /// the fit and only while it keeps improving (false: every seed on both sides). Most
+    /// doubted seeds are not off in yaw at all (a scan of new ground keeps few inliers from
+    /// any seed), and those pay two ICP runs instead of 2 · `yaw_steps`. Off by default,
+    /// measured with scripts/bench_logs.sh: on, acapulco took 16.5 ms per scan against 20.7
+    /// exhaustive (runs minutes apart on the shared machine) and the other corrupted-odometry
+    /// logs kept their accuracy or gained, but MIT CSAIL broke (ATE 0.44 → 5.3 m).
+    pub greedy: bool,
 }
 
 impl Default for RetryParams {
@@ -234,6 +242,7 @@ impl Default for RetryParams {
         Self {
             inlier_fraction: 0.9,
             yaw_step_rad: 0.04,
+            greedy: false,
             yaw_steps: 3,
         }
     }

@@ -319,15 +319,34 @@ impl<const D: usize> ScanToMap<D> {
         icp_params: &IcpParams,
         mut result: IcpResult<D>,
     ) -> IcpResult<D> {
-        for k in 1..=self.params.retry.yaw_steps {
+        let retry = &self.params.retry;
+        let from_yaw = |k: usize, sign: f64| {
+            let seed = predicted.compose(&yaw_rotation(sign * k as f64 * retry.yaw_step_rad));
+            self.align_from(source, target, &seed, prior, icp_params)
+        };
+        let mut improving_sign = None;
+        for k in 1..=retry.yaw_steps {
+            if retry.greedy && k > 1 {
+                break;
+            }
             for sign in [-1.0, 1.0] {
-                let yaw = sign * k as f64 * self.params.retry.yaw_step_rad;
-                let seed = predicted.compose(&yaw_rotation(yaw));
-                let candidate = self.align_from(source, target, &seed, prior, icp_params);
+                let candidate = from_yaw(k, sign);
                 if candidate.inlier_fraction > result.inlier_fraction {
                     result = candidate;
+                    improving_sign = Some(sign);
                 }
             }
+        }
+        let Some(sign) = improving_sign.filter(|_| retry.greedy) else {
+            return result;
+        };
+        // Greedy: on along the side that improved, while it keeps improving.
+        for k in 2..=retry.yaw_steps {
+            let candidate = from_yaw(k, sign);
+            if candidate.inlier_fraction <= result.inlier_fraction {
+                break;
+            }
+            result = candidate;
         }
         result
     }
@@ -578,5 +597,25 @@ mod tests {
         assert!(next.icp.expect("registered").inlier_fraction > 0.9);
         let (_, lost) = after_new_ground(false);
         assert!(lost.fallback, "{lost:?}");
+    }
+
+    /// A prediction turned 0.2 rad (five retry steps) with the seed doubted at every fit
+    /// (even a perfect fit is retried): greedy and exhaustive retries both land on the truth.
+    #[test]
+    fn greedy_and_exhaustive_yaw_retries_recover_a_turned_prediction() {
+        let truth = pose(3.2, 2.1, 0.05);
+        let predicted = truth.compose(&pose(0.0, 0.0, 0.2));
+        let mut exhaustive = ScanToMapParams::default();
+        exhaustive.retry.greedy = false;
+        exhaustive.retry.inlier_fraction = 1.01;
+        let mut greedy = exhaustive;
+        greedy.retry.greedy = true;
+        for params in [exhaustive, greedy] {
+            let r = second_scan(params, &truth, &predicted);
+            let error = truth.between(&r.pose);
+            assert!(!r.fallback, "{r:?}");
+            assert!(error.rotation_angle() < 0.005, "{error:?}");
+            assert!(error.translation.norm() < 0.02, "{error:?}");
+        }
     }
 }

@@ -79,6 +79,7 @@ impl Default for KittiConfig {
                     inlier_fraction: 0.0,
                     yaw_step_rad: 0.04,
                     yaw_steps: 3,
+                    greedy: false,
                 },
                 // The correlative search is 2D only.
                 correlative: CorrelativeParams {
