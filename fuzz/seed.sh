@@ -2,7 +2,8 @@
 # Builds the seed corpora fuzz/corpus/<target>/ from the shared real files
 # (../shared/datasets, or $GRIDSLAM_DATA). Nothing here is committed: the corpora are rebuilt
 # from the data on every run (small slices, so each seed is at most a few tens of kB).
-# Needs bash, coreutils, gzip, bzip2 and python3 (standard library only).
+# Needs bash, coreutils, gzip, bzip2 and python3 (standard library only); the lz4 and zstd
+# tools, when present, add compressed ROS bag seeds.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 data="${GRIDSLAM_DATA:-$here/../../shared/datasets}"
@@ -11,7 +12,7 @@ if [ ! -d "$data/carmen" ]; then
     exit 1
 fi
 corpus="$here/corpus"
-for t in carmen g2o npy npz mat kitti_bin kitti_text tum_relations config; do
+for t in carmen g2o npy npz mat kitti_bin kitti_text tum_relations config rosbag; do
     mkdir -p "$corpus/$t"
 done
 
@@ -202,6 +203,216 @@ for obj in ("drill", "liq_container"):
     open(os.path.join(mat_dir, obj + ".mat"), "wb").write(head + struct.pack("<II", 15, len(z)) + z)
 PY
 
+# --- ROS bags: from the three real bags, the connections/schemas/channels and the first two
+# messages of each topic, rewritten small: ROS 1 with none, bz2 and (with the lz4 tool) lz4
+# chunks and unchunked; MCAP unchunked, in an uncompressed chunk and (with the zstd tool) a
+# zstd chunk; a ROS 2 SQLite file with the same tables; and the raw messages (CDR and ROS 1)
+# for the message decoders.
+python3 - "$data" "$corpus" <<'PY'
+import os, sqlite3, struct, subprocess, sys, bz2, shutil
+
+data, corpus = sys.argv[1], sys.argv[2]
+rb = os.path.join(data, "rosbag")
+out_dir = os.path.join(corpus, "rosbag")
+os.makedirs(out_dir, exist_ok=True)
+PER_TOPIC = 2
+
+
+def put(name, b):
+    open(os.path.join(out_dir, name), "wb").write(b)
+
+
+def lz4_frame_decode(src):
+    """LZ4 frame format (what ROS 1 lz4 chunks hold), decoded in pure Python."""
+    assert struct.unpack("<I", src[:4])[0] == 0x184D2204, "not an LZ4 frame"
+    flg = src[4]
+    i = 7 + (8 if flg & 0x08 else 0) + (4 if flg & 0x01 else 0)
+    out = bytearray()
+    while True:
+        size = struct.unpack("<I", src[i:i + 4])[0]
+        i += 4
+        if size == 0:
+            break
+        raw, size = size & 0x80000000, size & 0x7FFFFFFF
+        block = src[i:i + size]
+        i += size + (4 if flg & 0x10 else 0)
+        if raw:
+            out += block
+            continue
+        j = 0
+        while j < len(block):
+            token = block[j]
+            j += 1
+            lit = token >> 4
+            if lit == 15:
+                while True:
+                    b = block[j]
+                    j += 1
+                    lit += b
+                    if b != 255:
+                        break
+            out += block[j:j + lit]
+            j += lit
+            if j >= len(block):
+                break
+            off = block[j] | (block[j + 1] << 8)
+            j += 2
+            ml = token & 15
+            if ml == 15:
+                while True:
+                    b = block[j]
+                    j += 1
+                    ml += b
+                    if b != 255:
+                        break
+            ml += 4
+            start = len(out) - off
+            for k in range(ml):
+                out.append(out[start + k])
+    return bytes(out)
+
+
+# --- ROS 1: the connections and the first messages of each from Intel's first chunk.
+def ros1_records(b, at):
+    while at < len(b):
+        hl = struct.unpack("<I", b[at:at + 4])[0]
+        header = b[at + 4:at + 4 + hl]
+        dl = struct.unpack("<I", b[at + 4 + hl:at + 8 + hl])[0]
+        body = b[at + 8 + hl:at + 8 + hl + dl]
+        fields, k = {}, 0
+        while k < len(header):
+            fl = struct.unpack("<I", header[k:k + 4])[0]
+            f = header[k + 4:k + 4 + fl]
+            name, _, value = f.partition(b"=")
+            fields[name] = value
+            k += 4 + fl
+        yield fields, header, body
+        at += 8 + hl + dl
+
+
+def ros1_record(fields, body):
+    h = b"".join(struct.pack("<I", len(n) + 1 + len(v)) + n + b"=" + v for n, v in fields)
+    return struct.pack("<I", len(h)) + h + struct.pack("<I", len(body)) + body
+
+
+bag = open(os.path.join(rb, "intel_ros1.bag"), "rb").read()
+magic = b"#ROSBAG V2.0\n"
+inner = []
+for fields, header, body in ros1_records(bag, len(magic)):
+    if fields.get(b"op") == b"\x05":
+        comp = fields[b"compression"]
+        chunk = lz4_frame_decode(body) if comp == b"lz4" else bz2.decompress(body) if comp == b"bz2" else body
+        seen = {}
+        for f2, h2, b2 in ros1_records(chunk, 0):
+            op = f2.get(b"op")
+            if op == b"\x07":
+                inner.append(struct.pack("<I", len(h2)) + h2 + struct.pack("<I", len(b2)) + b2)
+            elif op == b"\x02":
+                conn = f2[b"conn"]
+                if seen.get(conn, 0) < PER_TOPIC:
+                    seen[conn] = seen.get(conn, 0) + 1
+                    inner.append(struct.pack("<I", len(h2)) + h2 + struct.pack("<I", len(b2)) + b2)
+                    put("ros1_msg_conn%d_%d.bin" % (struct.unpack("<I", conn)[0], seen[conn]), b2)
+        break
+records = b"".join(inner)
+
+
+def ros1_bag(compression, payload):
+    chunk = ros1_record([(b"op", b"\x05"), (b"compression", compression), (b"size", struct.pack("<I", len(records)))], payload)
+    head_len = len(ros1_record([(b"op", b"\x03"), (b"index_pos", b"\0" * 8)], b""))
+    index_pos = len(magic) + head_len + len(chunk)
+    head = ros1_record([(b"op", b"\x03"), (b"index_pos", struct.pack("<Q", index_pos))], b"")
+    return magic + head + chunk
+
+
+put("intel_ros1_none.bag", ros1_bag(b"none", records))
+put("intel_ros1_bz2.bag", ros1_bag(b"bz2", bz2.compress(records, 9)))
+if shutil.which("lz4"):
+    lz = subprocess.run(["lz4", "-9", "-c"], input=records, stdout=subprocess.PIPE, check=True).stdout
+    put("intel_ros1_lz4.bag", ros1_bag(b"lz4", lz))
+# Top-level (unchunked) connection and message records, as some writers leave them.
+put("intel_ros1_flat.bag", magic + ros1_record([(b"op", b"\x03"), (b"index_pos", b"\0" * 8)], b"") + records)
+
+# --- MCAP: the header, every schema and channel, and the first messages of each channel of
+# ACES, unchunked, in one uncompressed chunk and (with the zstd tool) in one zstd chunk.
+mc = open(os.path.join(rb, "aces_ros2_mcap", "aces_ros2_mcap.mcap"), "rb").read()
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def mcap_records(b, pos, end):
+    while pos < end:
+        op = b[pos]
+        n = struct.unpack("<Q", b[pos + 1:pos + 9])[0]
+        yield op, b[pos + 9:pos + 9 + n]
+        pos += 9 + n
+
+
+def rec(op, body):
+    return bytes([op]) + struct.pack("<Q", len(body)) + body
+
+
+header, keep, counts = None, [], {}
+for op, body in mcap_records(mc, len(MAGIC), len(mc) - len(MAGIC)):
+    if op == 0x01:
+        header = rec(op, body)
+    elif op == 0x06:
+        cl = struct.unpack("<I", body[28:32])[0]
+        rl = struct.unpack("<Q", body[32 + cl:40 + cl])[0]
+        chunk = body[40 + cl:40 + cl + rl]
+        for op2, b2 in mcap_records(chunk, 0, len(chunk)):
+            if op2 in (0x03, 0x04):
+                keep.append(rec(op2, b2))
+            elif op2 == 0x05:
+                ch = struct.unpack("<H", b2[:2])[0]
+                if counts.get(ch, 0) < PER_TOPIC:
+                    counts[ch] = counts.get(ch, 0) + 1
+                    keep.append(rec(op2, b2))
+                    put("mcap_msg_ch%d_%d.cdr" % (ch, counts[ch]), b2[22:])
+        if len(counts) >= 4 and min(counts.values()) >= PER_TOPIC:
+            break
+    elif op in (0x03, 0x04):
+        keep.append(rec(op, body))
+inner = b"".join(keep)
+
+
+def mcap_file(data_records):
+    footer = rec(0x02, struct.pack("<QQI", 0, 0, 0))
+    return MAGIC + header + data_records + rec(0x0F, struct.pack("<I", 0)) + footer + MAGIC
+
+
+def chunk(compression, payload):
+    c = compression.encode()
+    body = struct.pack("<QQQI", 0, 0, len(inner), 0) + struct.pack("<I", len(c)) + c
+    return rec(0x06, body + struct.pack("<Q", len(payload)) + payload)
+
+
+put("aces_flat.mcap", mcap_file(inner))
+put("aces_chunk.mcap", mcap_file(chunk("", inner)))
+if shutil.which("zstd"):
+    z = subprocess.run(["zstd", "-19", "-c", "-q"], input=inner, stdout=subprocess.PIPE, check=True).stdout
+    put("aces_zstd.mcap", mcap_file(chunk("zstd", z)))
+
+# --- ROS 2 SQLite: the same schema as the ACES .db3 with its topics and first messages.
+src = sqlite3.connect("file:%s?mode=ro" % os.path.join(rb, "aces_ros2_sqlite3", "aces_ros2_sqlite3.db3"), uri=True)
+path = os.path.join(out_dir, "aces.db3")
+if os.path.exists(path):
+    os.remove(path)
+dst = sqlite3.connect(path)
+dst.execute("PRAGMA page_size = 512")
+for (sql,) in src.execute("SELECT sql FROM sqlite_master WHERE sql IS NOT NULL AND type = 'table'"):
+    dst.execute(sql)
+tables = {n for (n,) in src.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+cols = [r[1] for r in src.execute("PRAGMA table_info(topics)")]
+for row in src.execute("SELECT * FROM topics"):
+    dst.execute("INSERT INTO topics VALUES (%s)" % ",".join("?" * len(row)), row)
+for (tid,) in src.execute("SELECT id FROM topics"):
+    for row in src.execute("SELECT * FROM messages WHERE topic_id = ? ORDER BY id LIMIT ?", (tid, PER_TOPIC)):
+        dst.execute("INSERT INTO messages VALUES (%s)" % ",".join("?" * len(row)), row)
+dst.commit()
+dst.execute("VACUUM")
+dst.close()
+PY
+
 # --- config: the printed defaults (needs the built CLI) if present, and small overrides.
 cf="$corpus/config"
 printf '[mapping]\nresolution_m = 0.1\n' >"$cf/mapping.toml"
@@ -213,6 +424,6 @@ if [ -x "$bin" ]; then
     "$bin" config >"$cf/defaults.toml"
 fi
 
-for t in carmen g2o npy npz mat kitti_bin kitti_text tum_relations config; do
+for t in carmen g2o npy npz mat kitti_bin kitti_text tum_relations config rosbag; do
     printf '%-14s %4d seeds, %7d bytes\n' "$t" "$(ls "$corpus/$t" | wc -l)" "$(cat "$corpus/$t"/* | wc -c)"
 done

@@ -8,7 +8,7 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 cd "$here"
 seconds="${FUZZ_SECONDS:-20}"
-targets=(carmen g2o npy npz mat kitti_bin kitti_text tum_relations config)
+targets=(carmen g2o npy npz mat kitti_bin kitti_text tum_relations config rosbag)
 if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
     echo "smoke.sh: installing cargo-fuzz" >&2
     cargo +nightly install cargo-fuzz --locked

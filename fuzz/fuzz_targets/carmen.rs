@@ -1,14 +1,19 @@
-//! CARMEN logs (plain, bzip2, gzip): `dataset::carmen::parse_log_bytes` with and without the
-//! time-stamp repair, then the time-order checks and the numeric PARAM lookups the loader uses.
+//! CARMEN logs (plain, bzip2, gzip): `dataset::carmen::parse_log_bytes_limited` with and
+//! without the time-stamp repair, then the time-order checks and the numeric PARAM lookups the
+//! loader uses.
 #![no_main]
 use gridslam::dataset::carmen::{self, LaserKind};
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
+/// Decompressed data per input: 4 MiB, far below the default (1 GiB), so that a decompression bomb
+/// is refused within libFuzzer's time and memory limits; the same check as with the default.
+const LIMIT: u64 = 4 << 20;
+
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.clf");
     for repair in [false, true] {
-        if let Ok(log) = carmen::parse_log_bytes(path, data, repair) {
+        if let Ok(log) = carmen::parse_log_bytes_limited(path, data, repair, LIMIT) {
             let _ = log.check_odom_time_order(path);
             let _ = log.check_laser_time_order(path, LaserKind::Flaser);
             let _ = log.check_laser_time_order(path, LaserKind::RobotLaser1);

@@ -1,4 +1,4 @@
-//! `.npz` archives: `dataset::npz::NpzFile::from_bytes`, every typed accessor on every array
+//! `.npz` archives: `dataset::npz::NpzFile::from_bytes_limited`, every typed accessor on every array
 //! it lists, and the four ECE 276A readers (encoders, IMU, Hokuyo, Kinect) on the same bytes.
 #![no_main]
 use gridslam::dataset::ece276a;
@@ -6,9 +6,13 @@ use gridslam::dataset::npz::NpzFile;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
+/// Decompressed bytes per array: 4 MiB, far below the default (1 GiB), so that a deflate bomb is
+/// refused within libFuzzer's time and memory limits; the same check as with the default.
+const LIMIT: u64 = 4 << 20;
+
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.npz");
-    let Ok(mut npz) = NpzFile::from_bytes(path, data.to_vec()) else {
+    let Ok(mut npz) = NpzFile::from_bytes_limited(path, data.to_vec(), LIMIT) else {
         return;
     };
     let names = npz.array_names().to_vec();
@@ -22,7 +26,7 @@ fuzz_target!(|data: &[u8]| {
         let _ = npz.matrix_columns_f32(name);
     }
     let _ = npz.array("missing");
-    let open = || NpzFile::from_bytes(path, data.to_vec()).expect("opened once already");
+    let open = || NpzFile::from_bytes_limited(path, data.to_vec(), LIMIT).expect("opened once already");
     let _ = ece276a::encoders_from_npz(open());
     let _ = ece276a::imu_from_npz(open());
     let _ = ece276a::hokuyo_from_npz(open());

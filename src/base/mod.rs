@@ -2,6 +2,7 @@
 //! folders, numeric text rows, and time-stamped trajectories (TUM files).
 
 pub mod atomic;
+pub mod limits;
 pub mod numeric;
 pub mod out_dir;
 pub mod tum;

@@ -10,6 +10,7 @@
 //! Speed: one pass over the decompressed text, `split_ascii_whitespace` and the standard
 //! library's (Eisel–Lemire) float parser; no regex.
 
+use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
@@ -148,28 +149,36 @@ impl CarmenLog {
     }
 }
 
-/// Reads a file fully, decompressing bzip2 (`BZh`) or gzip (`1f 8b`) by magic bytes.
+/// Reads a file fully, decompressing bzip2 (`BZh`) or gzip (`1f 8b`) by magic bytes, to at
+/// most [`limits::max_decompressed_bytes`].
 pub fn read_decompressed(path: &Path) -> Result<Vec<u8>> {
     let raw = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    decompress(path, raw)
+    decompress(path, raw, limits::max_decompressed_bytes()?)
 }
 
-fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>> {
+fn decompress(path: &Path, raw: Vec<u8>, limit: u64) -> Result<Vec<u8>> {
     let mut out = Vec::new();
-    if raw.starts_with(b"BZh") {
-        out.reserve(raw.len() * 8);
-        bzip2::read::MultiBzDecoder::new(&raw[..])
-            .read_to_end(&mut out)
-            .map_err(|e| Error::file(path, format!("corrupt or truncated bzip2 data: {e}")))?;
-        Ok(out)
+    let (format, result) = if raw.starts_with(b"BZh") {
+        out.reserve((raw.len() * 8).min(limit as usize));
+        let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
+        ("bzip2", limits::read_limited(decoder, limit, &mut out))
     } else if raw.starts_with(&[0x1f, 0x8b]) {
-        out.reserve(raw.len() * 6);
-        flate2::read::MultiGzDecoder::new(&raw[..])
-            .read_to_end(&mut out)
-            .map_err(|e| Error::file(path, format!("corrupt or truncated gzip data: {e}")))?;
-        Ok(out)
+        out.reserve((raw.len() * 6).min(limit as usize));
+        let decoder = flate2::read::MultiGzDecoder::new(&raw[..]);
+        ("gzip", limits::read_limited(decoder, limit, &mut out))
     } else {
-        Ok(raw)
+        return Ok(raw);
+    };
+    match result {
+        Ok(()) => Ok(out),
+        Err(LimitedReadError::Io(e)) => Err(Error::file(
+            path,
+            format!("corrupt or truncated {format} data: {e}"),
+        )),
+        Err(LimitedReadError::TooLarge) => Err(Error::file(
+            path,
+            limits::too_large(&format!("{format} data"), limit),
+        )),
     }
 }
 
@@ -184,64 +193,88 @@ pub fn read_log(path: &Path, repair: bool) -> Result<CarmenLog> {
 }
 
 /// [`read_log`] on the file's bytes already in memory (plain, bzip2 or gzip); `path` only
-/// names the file in errors.
+/// names the file in errors. Compressed data decompresses to at most
+/// [`limits::max_decompressed_bytes`].
 pub fn parse_log_bytes(path: &Path, raw: &[u8], repair: bool) -> Result<CarmenLog> {
+    parse_log_bytes_limited(path, raw, repair, limits::max_decompressed_bytes()?)
+}
+
+/// [`parse_log_bytes`] with compressed data refused beyond `limit` decompressed bytes.
+pub fn parse_log_bytes_limited(
+    path: &Path,
+    raw: &[u8],
+    repair: bool,
+    limit: u64,
+) -> Result<CarmenLog> {
     let mut parser = LogParser::new(path);
     if raw.starts_with(b"BZh") {
         let decoder = bzip2::read::MultiBzDecoder::new(raw);
-        parse_streaming(&mut parser, decoder, "bzip2")?;
+        parse_streaming(&mut parser, decoder, "bzip2", limit)?;
     } else if raw.starts_with(&[0x1f, 0x8b]) {
         let decoder = flate2::read::MultiGzDecoder::new(raw);
-        parse_streaming(&mut parser, decoder, "gzip")?;
+        parse_streaming(&mut parser, decoder, "gzip", limit)?;
     } else {
         parser.text(&String::from_utf8_lossy(raw))?;
     }
     Ok(parser.finish(repair))
 }
 
+/// The next `size` bytes of `decoder` (fewer only at its end).
+fn next_chunk(decoder: &mut impl Read, size: u64) -> std::io::Result<Vec<u8>> {
+    let mut buf = Vec::new();
+    decoder.by_ref().take(size).read_to_end(&mut buf)?;
+    Ok(buf)
+}
+
 /// Decompresses on a second thread while this one parses (decompression dominates: ~0.4 s
-/// for Intel's 16 MB), handing over 1 MiB chunks cut at line ends.
+/// for Intel's 16 MB), handing over 1 MiB chunks cut at line ends. The first chunk is
+/// decompressed on this thread: a log shorter than one chunk needs no second thread. More than
+/// `limit` decompressed bytes are refused (the decoder is never asked for more).
 fn parse_streaming(
     parser: &mut LogParser<'_>,
-    mut decoder: impl Read + Send,
+    decoder: impl Read + Send,
     format: &str,
+    limit: u64,
 ) -> Result<()> {
-    const CHUNK: usize = 1 << 20;
+    const CHUNK: u64 = 1 << 20;
     let path = parser.path;
+    let corrupt =
+        |e: std::io::Error| Error::file(path, format!("corrupt or truncated {format} data: {e}"));
+    let too_large = || Error::file(path, limits::too_large(&format!("{format} data"), limit));
+    let mut decoder = decoder.take(limit.saturating_add(1));
+    let first = next_chunk(&mut decoder, CHUNK).map_err(corrupt)?;
+    let mut total = first.len() as u64;
+    if total > limit {
+        return Err(too_large());
+    }
+    if total < CHUNK {
+        return parser.text(&String::from_utf8_lossy(&first));
+    }
     let (tx, rx) = std::sync::mpsc::sync_channel::<std::io::Result<Vec<u8>>>(4);
     std::thread::scope(|scope| {
         scope.spawn(move || {
             loop {
-                let mut buf = vec![0u8; CHUNK];
-                let mut filled = 0;
-                let result = loop {
-                    match decoder.read(&mut buf[filled..]) {
-                        Ok(0) => break Ok(()),
-                        Ok(n) => {
-                            filled += n;
-                            if filled == CHUNK {
-                                break Ok(());
-                            }
-                        }
-                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                        Err(e) => break Err(e),
-                    }
-                };
-                buf.truncate(filled);
-                let done = filled < CHUNK;
-                let message = result.map(|()| buf);
-                let failed = message.is_err();
+                let message = next_chunk(&mut decoder, CHUNK);
+                let done = message
+                    .as_ref()
+                    .map_or(true, |buf| (buf.len() as u64) < CHUNK);
                 // The parser hung up (it found a bad line): stop decompressing.
-                if tx.send(message).is_err() || failed || done {
+                if tx.send(message).is_err() || done {
                     return;
                 }
             }
         });
-        let mut carry: Vec<u8> = Vec::new();
+        let mut carry: Vec<u8> = first;
+        if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
+            parser.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;
+            carry.drain(..=last_newline);
+        }
         for chunk in rx {
-            let chunk = chunk.map_err(|e| {
-                Error::file(path, format!("corrupt or truncated {format} data: {e}"))
-            })?;
+            let chunk = chunk.map_err(corrupt)?;
+            total += chunk.len() as u64;
+            if total > limit {
+                return Err(too_large());
+            }
             carry.extend_from_slice(&chunk);
             if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
                 parser.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;

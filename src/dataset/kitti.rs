@@ -140,15 +140,32 @@ pub fn read_velodyne_bin_into(
 ) -> Result<usize> {
     use std::io::Read;
     bytes.clear();
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_to_end(bytes))
+    let file = std::fs::File::open(path).with_path(path)?;
+    // At most one byte past the limit is read, whatever the file is (a special file such as
+    // /dev/zero has no size to check first).
+    file.take(MAX_SCAN_BYTES + 1)
+        .read_to_end(bytes)
         .with_path(path)?;
     parse_velodyne_bin(path, bytes, points)
 }
 
+/// The largest `.bin` scan read: 64 MiB (4 Mi points; a Velodyne HDL-64E scan of KITTI has
+/// about 120 000 points, 2 MB). A larger file is refused before it is parsed.
+pub const MAX_SCAN_BYTES: u64 = 64 << 20;
+
 /// [`read_velodyne_bin_into`] on the file's bytes already in memory (`path` only names the
 /// file in errors).
 pub fn parse_velodyne_bin(path: &Path, bytes: &[u8], points: &mut Vec<Point<3>>) -> Result<usize> {
+    if bytes.len() as u64 > MAX_SCAN_BYTES {
+        return Err(Error::file(
+            path,
+            format!(
+                "more than {}, the limit for one scan (4 Mi points; a KITTI scan is about 2 MB): \
+                 not a Velodyne scan",
+                crate::base::limits::describe_bytes(MAX_SCAN_BYTES)
+            ),
+        ));
+    }
     if !bytes.len().is_multiple_of(16) {
         return Err(Error::file(
             path,

@@ -12,8 +12,9 @@
 //! text, the same 21-character growth padding and 64-byte alignment — so files written by the
 //! simulator and by test fixtures are indistinguishable from the course's.
 
+use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
-use std::io::{Cursor, Read, Write};
+use std::io::{Cursor, Write};
 use std::path::{Path, PathBuf};
 
 /// Element types the course files use (and the other plain numeric dtypes).
@@ -437,6 +438,8 @@ pub struct NpzFile {
     path: PathBuf,
     zip: zip::ZipArchive<Cursor<Vec<u8>>>,
     names: Vec<String>,
+    /// The most bytes one array may decompress to ([`limits::max_decompressed_bytes`]).
+    limit: u64,
 }
 
 impl NpzFile {
@@ -446,8 +449,15 @@ impl NpzFile {
         Self::from_bytes(path, bytes)
     }
 
-    /// Reads an archive already in memory; `path` is used in error messages.
+    /// Reads an archive already in memory; `path` is used in error messages. Each array
+    /// decompresses to at most [`limits::max_decompressed_bytes`].
     pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self> {
+        let limit = limits::max_decompressed_bytes()?;
+        Self::from_bytes_limited(path, bytes, limit)
+    }
+
+    /// [`NpzFile::from_bytes`] with each array refused beyond `limit` decompressed bytes.
+    pub fn from_bytes_limited(path: &Path, bytes: Vec<u8>, limit: u64) -> Result<Self> {
         let zip = zip::ZipArchive::new(Cursor::new(bytes))
             .map_err(|e| Error::file(path, format!("not a valid npz (zip) archive: {e}")))?;
         let names = zip
@@ -459,6 +469,7 @@ impl NpzFile {
             path: path.to_path_buf(),
             zip,
             names,
+            limit,
         })
     }
 
@@ -492,10 +503,22 @@ impl NpzFile {
             .zip
             .by_name(&format!("{name}.npy"))
             .map_err(|e| entry_err(&e))?;
-        // The declared size only sizes the first allocation (capped: it may be a lie).
-        let mut bytes = Vec::with_capacity((entry.size() as usize).min(1 << 26));
-        entry.read_to_end(&mut bytes).map_err(|e| entry_err(&e))?;
-        Ok(bytes)
+        // The declared size only sizes the first allocation (it may be a lie): capped by what
+        // the compressed size can inflate to (deflate: at most 1032:1) and by 64 MiB.
+        let plausible = entry.compressed_size().saturating_mul(1032);
+        let capacity = entry.size().min(plausible).min(self.limit).min(1 << 26);
+        let mut bytes = Vec::with_capacity(capacity as usize);
+        match limits::read_limited(&mut entry, self.limit, &mut bytes) {
+            Ok(()) => Ok(bytes),
+            Err(LimitedReadError::Io(e)) => Err(entry_err(&e)),
+            Err(LimitedReadError::TooLarge) => Err(Error::file(
+                &path,
+                format!(
+                    "array \"{name}\": {}",
+                    limits::too_large("the zip entry", self.limit)
+                ),
+            )),
+        }
     }
 
     /// One array, any dtype and shape.

@@ -12,7 +12,9 @@ mod messages;
 mod ros1;
 mod ros2;
 
-pub use messages::{LaserScan, Odometry, Transform, Wire};
+pub use messages::{
+    LaserScan, Odometry, Transform, Wire, decode_laser_scan, decode_odometry, decode_tf_message,
+};
 
 use crate::dataset::{Dataset2d, DatasetConfig, DatasetFormat, OdometrySource, Scan2d};
 use crate::error::{Error, Result};
@@ -212,6 +214,35 @@ pub fn load_rosbag(
         return Err(Error::file(path, "no such file or folder"));
     }
     let collected = collect(path)?;
+    dataset_from(path, &collected, options)
+}
+
+/// [`load_rosbag`] on one storage file already in memory (a ROS 1 bag, an MCAP or a ROS 2
+/// SQLite file, told apart by their first bytes); `path` only names it in errors. Compressed
+/// chunks decompress to at most `limit` bytes in all (see [`crate::base::limits`]).
+pub fn load_rosbag_bytes(
+    path: &Path,
+    bytes: &[u8],
+    options: &RosbagOptions,
+    limit: u64,
+) -> Result<Dataset2d> {
+    let mut collected = Collected::default();
+    let read = match storage_of_bytes(bytes) {
+        Some(Storage::Ros1) => ros1::read_bytes(bytes, &mut collected, limit),
+        Some(Storage::Mcap) => ros2::read_mcap_bytes(bytes, &mut collected, limit),
+        Some(Storage::Sqlite) => ros2::read_sqlite_bytes(bytes, &mut collected),
+        None => Err(
+            "not a ROS bag: expected a ROS 1 bag (#ROSBAG V2.0), an MCAP file or a \
+                     ROS 2 SQLite file"
+                .to_string(),
+        ),
+    };
+    read.map_err(|e| Error::file(path, e))?;
+    dataset_from(path, &collected, options)
+}
+
+/// The 2D dataset of what [`collect`] read: the chosen topics, the odometry, the laser pose.
+fn dataset_from(path: &Path, collected: &Collected, options: &RosbagOptions) -> Result<Dataset2d> {
     let all_topics = || {
         let list: Vec<String> = collected
             .types
@@ -226,7 +257,7 @@ pub fn load_rosbag(
     };
     let Some(scan_topic) = choose_topic(
         path,
-        &collected,
+        collected,
         LASER_SCAN,
         options.scan_topic.as_deref(),
         "--scan-topic",
@@ -244,14 +275,14 @@ pub fn load_rosbag(
     let laser_frame = scans[0].frame_id.as_str();
     let odom_topic = choose_topic(
         path,
-        &collected,
+        collected,
         ODOMETRY,
         options.odom_topic.as_deref(),
         "--odom-topic",
     )?;
     let odometry = match odom_topic {
         Some(topic) => odometry_from_topic(path, topic, &collected.odometry[topic])?,
-        None => odometry_from_tf(&collected, laser_frame)
+        None => odometry_from_tf(collected, laser_frame)
             .map_err(|e| Error::file(path, format!("{e} (the bag's topics: {})", all_topics())))?,
     };
     let (t_base_laser, laser_why) =

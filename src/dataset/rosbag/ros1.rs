@@ -5,9 +5,9 @@
 //! is not needed by a reader that goes through the whole file in order, which this one does.
 
 use super::{Collected, Wire};
+use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::Path;
 
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
@@ -98,36 +98,69 @@ fn record_at(bytes: &[u8], at: usize) -> std::result::Result<(Record<'_>, usize)
     Ok((Record { fields, data }, data_end))
 }
 
-fn decompress_chunk(record: &Record<'_>) -> std::result::Result<Vec<u8>, String> {
+/// A chunk's records, decompressed. `budget`: the decompressed bytes the file may still use
+/// (see [`crate::base::limits`]); the chunk's share is taken from it.
+fn decompress_chunk(
+    record: &Record<'_>,
+    budget: &mut u64,
+    limit: u64,
+) -> std::result::Result<Vec<u8>, String> {
     let compression = record.string_field("compression")?;
     let size = record.u32_field("size")? as usize;
-    let mut out = Vec::with_capacity(size);
-    let result = match compression.as_str() {
-        "none" => {
-            out.extend_from_slice(record.data);
-            Ok(out.len())
+    if compression == "none" {
+        if record.data.len() != size {
+            return Err(format!(
+                "a none chunk holds {} bytes, its header says {size}",
+                record.data.len()
+            ));
         }
-        "bz2" => bzip2::read::BzDecoder::new(record.data).read_to_end(&mut out),
-        "lz4" => lz4_flex::frame::FrameDecoder::new(record.data).read_to_end(&mut out),
+        return Ok(record.data.to_vec());
+    }
+    let too_large = || limits::too_large(&format!("the bag's {compression} chunks"), limit);
+    if size as u64 > *budget {
+        return Err(too_large());
+    }
+    // The declared size is within the budget, but still a claim: the first allocation is also
+    // capped by what the compressed bytes could plausibly hold.
+    let mut out = Vec::with_capacity(size.min(record.data.len().saturating_mul(16)));
+    let result = match compression.as_str() {
+        "bz2" => limits::read_limited(bzip2::read::BzDecoder::new(record.data), *budget, &mut out),
+        "lz4" => limits::read_limited(
+            lz4_flex::frame::FrameDecoder::new(record.data),
+            *budget,
+            &mut out,
+        ),
         other => return Err(format!("chunk compression \"{other}\" is not supported")),
     };
-    result.map_err(|e| format!("corrupt {compression} chunk: {e}"))?;
+    match result {
+        Ok(()) => {}
+        Err(LimitedReadError::Io(e)) => return Err(format!("corrupt {compression} chunk: {e}")),
+        Err(LimitedReadError::TooLarge) => return Err(too_large()),
+    }
     if out.len() != size {
         return Err(format!(
             "a {compression} chunk holds {} bytes, its header says {size}",
             out.len()
         ));
     }
+    *budget -= size as u64;
     Ok(out)
 }
 
 /// Reads every message of the ROS 1 bag at `path` into `sink`.
 pub(super) fn read_bag(path: &Path, sink: &mut Collected) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    read_bytes(&bytes, sink).map_err(|e| Error::file(path, e))
+    let limit = limits::max_decompressed_bytes()?;
+    read_bytes(&bytes, sink, limit).map_err(|e| Error::file(path, e))
 }
 
-fn read_bytes(bytes: &[u8], sink: &mut Collected) -> std::result::Result<(), String> {
+/// A ROS 1 bag in memory; compressed chunks decompress to at most `limit` bytes in all.
+pub(super) fn read_bytes(
+    bytes: &[u8],
+    sink: &mut Collected,
+    limit: u64,
+) -> std::result::Result<(), String> {
+    let mut budget = limit;
     if !bytes.starts_with(MAGIC) {
         return Err("not a ROS 1 bag (no #ROSBAG V2.0 line)".into());
     }
@@ -153,8 +186,8 @@ fn read_bytes(bytes: &[u8], sink: &mut Collected) -> std::result::Result<(), Str
         let (record, next) = record_at(bytes, at)?;
         match record.op() {
             Some(OP_CHUNK) => {
-                let chunk =
-                    decompress_chunk(&record).map_err(|e| format!("chunk at byte {at}: {e}"))?;
+                let chunk = decompress_chunk(&record, &mut budget, limit)
+                    .map_err(|e| format!("chunk at byte {at}: {e}"))?;
                 read_chunk(&chunk, &mut connections, sink)
                     .map_err(|e| format!("chunk at byte {at}: {e}"))?;
             }
@@ -326,7 +359,7 @@ mod tests {
             let msgs = vec![odom_message(1.0), odom_message(2.0)];
             let bytes = write::bag("/odom", "nav_msgs/Odometry", &msgs, compression);
             let mut c = Collected::default();
-            read_bytes(&bytes, &mut c).unwrap();
+            read_bytes(&bytes, &mut c, 1 << 30).unwrap();
             assert_eq!(c.types["/odom"], "nav_msgs/Odometry");
             let xs: Vec<f64> = c.odometry["/odom"]
                 .iter()
@@ -340,8 +373,30 @@ mod tests {
     fn truncation_is_reported_at_every_length() {
         let bytes = write::bag("/odom", "nav_msgs/Odometry", &[odom_message(1.0)], "lz4");
         for n in 0..bytes.len() {
-            let e = read_bytes(&bytes[..n], &mut Collected::default()).unwrap_err();
+            let e = read_bytes(&bytes[..n], &mut Collected::default(), 1 << 30).unwrap_err();
             assert!(e.contains("truncated") || e.contains("ROS 1"), "{n}: {e}");
+        }
+    }
+
+    #[test]
+    fn compressed_chunks_beyond_the_limit_are_refused() {
+        for compression in ["lz4", "bz2"] {
+            let msgs: Vec<Vec<u8>> = (0..100).map(|i| odom_message(i as f64)).collect();
+            let bytes = write::bag("/odom", "nav_msgs/Odometry", &msgs, compression);
+            let mut c = Collected::default();
+            read_bytes(&bytes, &mut c, 1 << 20).unwrap();
+            assert_eq!(c.odometry["/odom"].len(), 100);
+            // The declared size is over the limit.
+            let e = read_bytes(&bytes, &mut Collected::default(), 1000).unwrap_err();
+            assert!(e.contains("decompresses to more than 1000 bytes"), "{e}");
+            // A chunk that claims 500 bytes but inflates to far more: stopped at the limit.
+            let mut lying = bytes.clone();
+            let at = lying.windows(5).position(|w| w == b"size=").unwrap() + 5;
+            lying[at..at + 4].copy_from_slice(&500u32.to_le_bytes());
+            let e = read_bytes(&lying, &mut Collected::default(), 1000).unwrap_err();
+            assert!(e.contains("decompresses to more than 1000 bytes"), "{e}");
+            let e = read_bytes(&lying, &mut Collected::default(), 1 << 20).unwrap_err();
+            assert!(e.contains("its header says 500"), "{e}");
         }
     }
 }

@@ -3,7 +3,10 @@
 //! Messages are CDR (`serialization_format: cdr`).
 
 use super::{Collected, Storage, Wire};
+use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
+use mcap::records::Record;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// What `metadata.yaml` says about the storage (only the keys used; the file is read line by
@@ -95,19 +98,167 @@ pub(super) fn read_bag_folder(dir: &Path, sink: &mut Collected) -> Result<()> {
 /// Reads an MCAP file, in file order.
 pub(super) fn read_mcap(path: &Path, sink: &mut Collected) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    let stream = mcap::MessageStream::new(&bytes)
-        .map_err(|e| Error::file(path, format!("not a readable MCAP file: {e}")))?;
-    for message in stream {
-        let message = message.map_err(|e| Error::file(path, mcap_error(&e)))?;
-        let channel = &message.channel;
-        let msg_type = channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        if channel.message_encoding != "cdr" {
-            continue;
+    let limit = limits::max_decompressed_bytes()?;
+    read_mcap_bytes(&bytes, sink, limit).map_err(|e| Error::file(path, e))
+}
+
+/// Drives mcap's sans-I/O reader over `buf`, handing each record to `f`. Chunks are emitted
+/// whole (decompressed by [`read_mcap_bytes`] within its limit); no record may be longer
+/// than `buf`, so a corrupt length cannot make the reader allocate beyond the data.
+fn for_each_record(
+    buf: &[u8],
+    in_chunk: bool,
+    mut f: impl FnMut(Record<'_>) -> std::result::Result<(), String>,
+) -> std::result::Result<(), String> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(in_chunk)
+            .with_skip_end_magic(in_chunk)
+            .with_emit_chunks(true)
+            .with_record_length_limit(buf.len()),
+    );
+    let mut rest = buf;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| mcap_error(&e))? {
+            LinearReadEvent::ReadRequest(need) => {
+                let len = need.min(rest.len());
+                reader.insert(len).copy_from_slice(&rest[..len]);
+                reader.notify_read(len);
+                rest = &rest[len..];
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                f(mcap::parse_record(opcode, data).map_err(|e| mcap_error(&e))?)?;
+            }
         }
-        sink.message(&channel.topic, msg_type, Wire::Cdr, &message.data)
-            .map_err(|e| Error::file(path, e))?;
     }
     Ok(())
+}
+
+/// The schemas and channels read so far, and the decompressed bytes the file may still use.
+struct McapState {
+    schemas: BTreeMap<u16, String>,
+    /// Channel id → (topic, message encoding, schema name).
+    channels: BTreeMap<u16, (String, String, String)>,
+    past_data_end: bool,
+    budget: u64,
+    limit: u64,
+}
+
+impl McapState {
+    fn record(
+        &mut self,
+        record: Record<'_>,
+        sink: &mut Collected,
+        in_chunk: bool,
+    ) -> std::result::Result<(), String> {
+        // The summary section repeats schemas and channels; it is parsed but not used.
+        if self.past_data_end {
+            return Ok(());
+        }
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                let schema = match c.schema_id {
+                    0 => String::new(),
+                    id => self.schemas.get(&id).cloned().ok_or_else(|| {
+                        format!(
+                            "channel {} ({}) refers to schema {id}, which no schema record \
+                             before it describes",
+                            c.id, c.topic
+                        )
+                    })?,
+                };
+                self.channels
+                    .insert(c.id, (c.topic, c.message_encoding, schema));
+            }
+            Record::Message { header, data } => {
+                let (topic, encoding, schema) =
+                    self.channels.get(&header.channel_id).ok_or_else(|| {
+                        format!(
+                            "message {} on channel {}, which no channel record before it \
+                             describes",
+                            header.sequence, header.channel_id
+                        )
+                    })?;
+                if encoding == "cdr" {
+                    sink.message(topic, schema, Wire::Cdr, &data)?;
+                }
+            }
+            Record::Chunk { header, data } if !in_chunk => {
+                let records = self.decompress_chunk(&header, &data)?;
+                let records = records.as_deref().unwrap_or(&data[..]);
+                for_each_record(records, true, |r| self.record(r, sink, true))?;
+            }
+            Record::Chunk { .. } => return Err("a chunk inside a chunk".into()),
+            Record::DataEnd(_) if !in_chunk => self.past_data_end = true,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// A chunk's records: `None` for an uncompressed chunk (its data as it is), else the
+    /// zstd-decompressed bytes, within the file's budget of decompressed data.
+    fn decompress_chunk(
+        &mut self,
+        header: &mcap::records::ChunkHeader,
+        data: &[u8],
+    ) -> std::result::Result<Option<Vec<u8>>, String> {
+        let size = header.uncompressed_size;
+        match header.compression.as_str() {
+            "" => return Ok(None),
+            "zstd" => {}
+            other => {
+                return Err(format!(
+                    "chunk compression \"{other}\" is not supported (only uncompressed and zstd \
+                     chunks are read)"
+                ));
+            }
+        }
+        let too_large = || limits::too_large("the file's zstd chunks", self.limit);
+        if size > self.budget {
+            return Err(too_large());
+        }
+        let decoder = zstd::stream::read::Decoder::with_buffer(data)
+            .map_err(|e| format!("corrupt zstd chunk: {e}"))?;
+        let mut out = Vec::with_capacity((size as usize).min(data.len().saturating_mul(16)));
+        match limits::read_limited(decoder, size, &mut out) {
+            Ok(()) if out.len() as u64 == size => {}
+            Ok(()) => {
+                return Err(format!(
+                    "a zstd chunk holds {} bytes, its header says {size}",
+                    out.len()
+                ));
+            }
+            Err(LimitedReadError::Io(e)) => return Err(format!("corrupt zstd chunk: {e}")),
+            Err(LimitedReadError::TooLarge) => {
+                return Err(format!(
+                    "a zstd chunk holds more than the {size} bytes its header says"
+                ));
+            }
+        }
+        self.budget -= size;
+        Ok(Some(out))
+    }
+}
+
+/// An MCAP file in memory, in file order; zstd chunks decompress to at most `limit` bytes in
+/// all (uncompressed and zstd chunks are read; lz4 is refused).
+pub(super) fn read_mcap_bytes(
+    bytes: &[u8],
+    sink: &mut Collected,
+    limit: u64,
+) -> std::result::Result<(), String> {
+    let mut state = McapState {
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        past_data_end: false,
+        budget: limit,
+        limit,
+    };
+    for_each_record(bytes, false, |r| state.record(r, sink, false))
 }
 
 /// The mcap crate's errors, with the usual cause of the common ones said plainly.
@@ -125,12 +276,31 @@ fn mcap_error(e: &mcap::McapError) -> String {
 /// order it was recorded in, as the MCAP and ROS 1 readers keep).
 pub(super) fn read_sqlite(path: &Path, sink: &mut Collected) -> Result<()> {
     use rusqlite::{Connection, OpenFlags};
-    let err = |e: rusqlite::Error| Error::file(path, format!("SQLite: {e}"));
     let db = Connection::open_with_flags(
         path,
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
-    .map_err(err)?;
+    .map_err(|e| Error::file(path, format!("SQLite: {e}")))?;
+    read_sqlite_db(&db, sink).map_err(|e| Error::file(path, e))
+}
+
+/// A rosbag2 SQLite file in memory (SQLite's in-memory copy of it, read-only).
+pub(super) fn read_sqlite_bytes(
+    bytes: &[u8],
+    sink: &mut Collected,
+) -> std::result::Result<(), String> {
+    let err = |e: rusqlite::Error| format!("SQLite: {e}");
+    let mut db = rusqlite::Connection::open_in_memory().map_err(err)?;
+    db.deserialize_read_exact(rusqlite::MAIN_DB, bytes, bytes.len(), true)
+        .map_err(err)?;
+    read_sqlite_db(&db, sink)
+}
+
+fn read_sqlite_db(
+    db: &rusqlite::Connection,
+    sink: &mut Collected,
+) -> std::result::Result<(), String> {
+    let err = |e: rusqlite::Error| format!("SQLite: {e}");
     let mut topics = std::collections::BTreeMap::new();
     let mut stmt = db
         .prepare("SELECT id, name, type, serialization_format FROM topics")
@@ -156,9 +326,8 @@ pub(super) fn read_sqlite(path: &Path, sink: &mut Collected) -> Result<()> {
     while let Some(row) = rows.next().map_err(err)? {
         let topic_id: i64 = row.get(0).map_err(err)?;
         let Some((name, msg_type, format)) = topics.get(&topic_id) else {
-            return Err(Error::file(
-                path,
-                format!("a message of topic id {topic_id}, which the topics table lacks"),
+            return Err(format!(
+                "a message of topic id {topic_id}, which the topics table lacks"
             ));
         };
         if format != "cdr" {
@@ -167,9 +336,8 @@ pub(super) fn read_sqlite(path: &Path, sink: &mut Collected) -> Result<()> {
         let data = row.get_ref(1).map_err(err)?;
         let data = data
             .as_blob()
-            .map_err(|e| Error::file(path, format!("{name}: message data: {e}")))?;
-        sink.message(name, msg_type, Wire::Cdr, data)
-            .map_err(|e| Error::file(path, e))?;
+            .map_err(|e| format!("{name}: message data: {e}"))?;
+        sink.message(name, msg_type, Wire::Cdr, data)?;
     }
     Ok(())
 }
