@@ -26,7 +26,8 @@ fuzz_target!(|data: &[u8]| {
         let _ = npz.matrix_columns_f32(name);
     }
     let _ = npz.array("missing");
-    let open = || NpzFile::from_bytes_limited(path, data.to_vec(), LIMIT).expect("opened once already");
+    let open =
+        || NpzFile::from_bytes_limited(path, data.to_vec(), LIMIT).expect("opened once already");
     let _ = ece276a::encoders_from_npz(open());
     let _ = ece276a::imu_from_npz(open());
     let _ = ece276a::hokuyo_from_npz(open());

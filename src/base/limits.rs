@@ -41,9 +41,9 @@ fn env_error(value: &str) -> crate::Error {
 
 /// `1 GiB`, `16 MiB`, `1000 bytes`.
 pub fn describe_bytes(n: u64) -> String {
-    if n >= 1 << 30 && n % (1 << 30) == 0 {
+    if n >= 1 << 30 && n.is_multiple_of(1 << 30) {
         format!("{} GiB", n >> 30)
-    } else if n >= 1 << 20 && n % (1 << 20) == 0 {
+    } else if n >= 1 << 20 && n.is_multiple_of(1 << 20) {
         format!("{} MiB", n >> 20)
     } else {
         format!("{n} bytes")
@@ -92,7 +92,7 @@ mod tests {
 
     #[test]
     fn reads_up_to_the_limit_and_refuses_one_byte_more() {
-        let data = vec![7u8; 100];
+        let data = [7u8; 100];
         let mut out = Vec::new();
         read_limited(&data[..], 100, &mut out).unwrap();
         assert_eq!(out.len(), 100);

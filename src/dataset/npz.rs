@@ -364,9 +364,10 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
     })
 }
 
-/// Errors when the header length a `.npy` file declares exceeds the bytes present. npyz
+/// Errors when the header length a `.npy` file declares exceeds the bytes present (npyz
 /// allocates the declared length before reading it, and versions 2 and 3 declare it as a u32:
-/// 12 bytes could make it allocate 4 GiB (found by `fuzz/`, target `npy`).
+/// 12 bytes could make it allocate 4 GiB; found by `fuzz/`, target `npy`), or when its
+/// brackets nest too deep (see [`MAX_NPY_HEADER_NESTING`]).
 pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
     if !bytes.starts_with(b"\x93NUMPY") {
         return Ok(()); // npyz reports the bad magic string
@@ -388,6 +389,33 @@ pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
         return Err(format!(
             "truncated npy header: {declared} bytes declared, {present} present"
         ));
+    }
+    check_npy_header_nesting(&bytes[8 + len_size..8 + len_size + declared])
+}
+
+/// The deepest bracket nesting a `.npy` header may have: numpy writes a dict holding a shape
+/// tuple (depth 2; a structured dtype, which gridslam refuses anyway, a few more).
+pub const MAX_NPY_HEADER_NESTING: usize = 8;
+
+/// Errors when the header's brackets nest deeper than [`MAX_NPY_HEADER_NESTING`]: npyz's
+/// Python-literal parser backtracks exponentially in the depth (100 `[` took over 10 s; found
+/// by `fuzz/`, target `npy`).
+fn check_npy_header_nesting(header: &[u8]) -> std::result::Result<(), String> {
+    let mut depth = 0usize;
+    for &b in header {
+        match b {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_NPY_HEADER_NESTING {
+                    return Err(format!(
+                        "bad npy header: brackets nested more than {MAX_NPY_HEADER_NESTING} \
+                         deep (a numpy header is a dict with a shape tuple)"
+                    ));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
     }
     Ok(())
 }

@@ -116,7 +116,7 @@ fn decompress_chunk(
         }
         return Ok(record.data.to_vec());
     }
-    let too_large = || limits::too_large(&format!("the bag's {compression} chunks"), limit);
+    let too_large = || limits::too_large(&format!("{compression} chunk data"), limit);
     if size as u64 > *budget {
         return Err(too_large());
     }

@@ -217,7 +217,7 @@ impl McapState {
                 ));
             }
         }
-        let too_large = || limits::too_large("the file's zstd chunks", self.limit);
+        let too_large = || limits::too_large("zstd chunk data", self.limit);
         if size > self.budget {
             return Err(too_large());
         }
@@ -353,5 +353,120 @@ mod tests {
         assert_eq!(m.storage_identifier, "mcap");
         assert_eq!(m.relative_file_paths, vec!["a_0.mcap", "a_1.mcap"]);
         assert_eq!(m.compression_format, "");
+    }
+
+    fn record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
+        out.push(op);
+        out.extend((body.len() as u64).to_le_bytes());
+        out.extend(body);
+    }
+
+    fn string(out: &mut Vec<u8>, s: &str) {
+        out.extend((s.len() as u32).to_le_bytes());
+        out.extend(s.as_bytes());
+    }
+
+    /// An MCAP file: a schema, a channel and `n` odometry messages in one chunk of
+    /// `compression` ("" or "zstd"), its header declaring `declared` uncompressed bytes (the
+    /// true size when `None`).
+    fn mcap_file(n: usize, compression: &str, declared: Option<u64>) -> Vec<u8> {
+        let mut inner = Vec::new();
+        let mut schema = 1u16.to_le_bytes().to_vec();
+        string(&mut schema, "nav_msgs/msg/Odometry");
+        string(&mut schema, "ros2msg");
+        schema.extend(0u32.to_le_bytes());
+        record(&mut inner, 0x03, &schema);
+        let mut channel = [1u16.to_le_bytes(), 1u16.to_le_bytes()].concat();
+        string(&mut channel, "/odom");
+        string(&mut channel, "cdr");
+        channel.extend(0u32.to_le_bytes());
+        record(&mut inner, 0x04, &channel);
+        for i in 0..n {
+            let mut w = super::super::messages::encode::Writer::new(Wire::Cdr);
+            w.header(i as u32, 0, "odom");
+            w.string("base_link");
+            w.pose([i as f64, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
+            for _ in 0..36 + 6 + 36 {
+                w.f64(0.0);
+            }
+            let mut message = 1u16.to_le_bytes().to_vec();
+            message.extend((i as u32).to_le_bytes());
+            message.extend((i as u64).to_le_bytes());
+            message.extend((i as u64).to_le_bytes());
+            message.extend(w.data);
+            record(&mut inner, 0x05, &message);
+        }
+        let payload = match compression {
+            "zstd" => zstd::bulk::compress(&inner, 3).unwrap(),
+            _ => inner.clone(),
+        };
+        let mut chunk = Vec::new();
+        chunk.extend(0u64.to_le_bytes());
+        chunk.extend(0u64.to_le_bytes());
+        chunk.extend(declared.unwrap_or(inner.len() as u64).to_le_bytes());
+        chunk.extend(0u32.to_le_bytes());
+        string(&mut chunk, compression);
+        chunk.extend((payload.len() as u64).to_le_bytes());
+        chunk.extend(payload);
+        let mut out = b"\x89MCAP0\r\n".to_vec();
+        let mut header = Vec::new();
+        string(&mut header, "ros2");
+        string(&mut header, "test");
+        record(&mut out, 0x01, &header);
+        record(&mut out, 0x06, &chunk);
+        record(&mut out, 0x0F, &0u32.to_le_bytes());
+        record(&mut out, 0x02, &[0u8; 20]);
+        out.extend(b"\x89MCAP0\r\n");
+        out
+    }
+
+    #[test]
+    fn mcap_uncompressed_and_zstd_chunks_read_alike() {
+        for compression in ["", "zstd"] {
+            let mut c = Collected::default();
+            read_mcap_bytes(&mcap_file(50, compression, None), &mut c, 1 << 20).unwrap();
+            let xs: Vec<f64> = c.odometry["/odom"]
+                .iter()
+                .map(|o| o.pose.translation.x)
+                .collect();
+            assert_eq!(xs, (0..50).map(f64::from).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn mcap_zstd_chunks_beyond_the_limit_are_refused() {
+        let bytes = mcap_file(200, "zstd", None);
+        let e = read_mcap_bytes(&bytes, &mut Collected::default(), 4096).unwrap_err();
+        assert!(e.contains("decompresses to more than 4096 bytes"), "{e}");
+        // A chunk that declares less than it holds stops at its declared size.
+        let e = read_mcap_bytes(
+            &mcap_file(200, "zstd", Some(1000)),
+            &mut Collected::default(),
+            1 << 20,
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("more than the 1000 bytes its header says"),
+            "{e}"
+        );
+        // One that declares far more than the limit is refused before any allocation.
+        let e = read_mcap_bytes(
+            &mcap_file(2, "zstd", Some(1 << 60)),
+            &mut Collected::default(),
+            1 << 20,
+        )
+        .unwrap_err();
+        assert!(e.contains("decompresses to more than 1 MiB"), "{e}");
+        // lz4 chunks are refused by name.
+        let e = read_mcap_bytes(
+            &mcap_file(2, "lz4", None),
+            &mut Collected::default(),
+            1 << 20,
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("chunk compression \"lz4\" is not supported"),
+            "{e}"
+        );
     }
 }
