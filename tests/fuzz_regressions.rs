@@ -187,7 +187,7 @@ fn npy_header_nested_deeply_is_refused_before_parsing() {
     );
     // A real header (depth 2) still reads.
     let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }".to_string();
-    while (10 + h.len() + 1) % 64 != 0 {
+    while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
     h.push('\n');

@@ -95,8 +95,7 @@ fn a_bzip2_bomb_stops_at_the_limit() {
     assert!(bomb.len() < 1000, "{}", bomb.len());
     let path = Path::new("bomb.clf.bz2");
     let err = gridslam::dataset::carmen::parse_log_bytes_limited(path, &bomb, false, 1 << 20)
-        .err()
-        .expect("beyond the limit");
+        .expect_err("beyond the limit");
     let msg = err.to_string();
     assert!(
         msg.starts_with("bomb.clf.bz2: bzip2 data decompresses to more than 1 MiB"),
