@@ -3,6 +3,7 @@
 //! look-ups.
 
 pub mod atomic;
+pub mod limits;
 pub mod numeric;
 pub mod out_dir;
 pub mod time_index;

@@ -12,8 +12,9 @@
 //! text, the same 21-character growth padding and 64-byte alignment — so files written by the
 //! simulator and by test fixtures are indistinguishable from the course's.
 
+use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
-use std::io::{Cursor, Read, Write};
+use std::io::{Cursor, Write};
 use std::path::{Path, PathBuf};
 
 /// Element types the course files use (and the other plain numeric dtypes).
@@ -363,9 +364,10 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
     })
 }
 
-/// Errors when the header length a `.npy` file declares exceeds the bytes present. npyz
+/// Errors when the header length a `.npy` file declares exceeds the bytes present (npyz
 /// allocates the declared length before reading it, and versions 2 and 3 declare it as a u32:
-/// 12 bytes could make it allocate 4 GiB (found by `fuzz/`, target `npy`).
+/// 12 bytes could make it allocate 4 GiB; found by `fuzz/`, target `npy`), or when its
+/// brackets nest too deep (see [`MAX_NPY_HEADER_NESTING`]).
 pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
     if !bytes.starts_with(b"\x93NUMPY") {
         return Ok(()); // npyz reports the bad magic string
@@ -387,6 +389,33 @@ pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
         return Err(format!(
             "truncated npy header: {declared} bytes declared, {present} present"
         ));
+    }
+    check_npy_header_nesting(&bytes[8 + len_size..8 + len_size + declared])
+}
+
+/// The deepest bracket nesting a `.npy` header may have: numpy writes a dict holding a shape
+/// tuple (depth 2; a structured dtype, which gridslam refuses anyway, a few more).
+pub const MAX_NPY_HEADER_NESTING: usize = 8;
+
+/// Errors when the header's brackets nest deeper than [`MAX_NPY_HEADER_NESTING`]: npyz's
+/// Python-literal parser backtracks exponentially in the depth (100 `[` took over 10 s; found
+/// by `fuzz/`, target `npy`).
+fn check_npy_header_nesting(header: &[u8]) -> std::result::Result<(), String> {
+    let mut depth = 0usize;
+    for &b in header {
+        match b {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_NPY_HEADER_NESTING {
+                    return Err(format!(
+                        "bad npy header: brackets nested more than {MAX_NPY_HEADER_NESTING} \
+                         deep (a numpy header is a dict with a shape tuple)"
+                    ));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
     }
     Ok(())
 }
@@ -437,6 +466,8 @@ pub struct NpzFile {
     path: PathBuf,
     zip: zip::ZipArchive<Cursor<Vec<u8>>>,
     names: Vec<String>,
+    /// The most bytes one array may decompress to ([`limits::max_decompressed_bytes`]).
+    limit: u64,
 }
 
 impl NpzFile {
@@ -446,8 +477,15 @@ impl NpzFile {
         Self::from_bytes(path, bytes)
     }
 
-    /// Reads an archive already in memory; `path` is used in error messages.
+    /// Reads an archive already in memory; `path` is used in error messages. Each array
+    /// decompresses to at most [`limits::max_decompressed_bytes`].
     pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self> {
+        let limit = limits::max_decompressed_bytes()?;
+        Self::from_bytes_limited(path, bytes, limit)
+    }
+
+    /// [`NpzFile::from_bytes`] with each array refused beyond `limit` decompressed bytes.
+    pub fn from_bytes_limited(path: &Path, bytes: Vec<u8>, limit: u64) -> Result<Self> {
         let zip = zip::ZipArchive::new(Cursor::new(bytes))
             .map_err(|e| Error::file(path, format!("not a valid npz (zip) archive: {e}")))?;
         let names = zip
@@ -459,6 +497,7 @@ impl NpzFile {
             path: path.to_path_buf(),
             zip,
             names,
+            limit,
         })
     }
 
@@ -492,10 +531,22 @@ impl NpzFile {
             .zip
             .by_name(&format!("{name}.npy"))
             .map_err(|e| entry_err(&e))?;
-        // The declared size only sizes the first allocation (capped: it may be a lie).
-        let mut bytes = Vec::with_capacity((entry.size() as usize).min(1 << 26));
-        entry.read_to_end(&mut bytes).map_err(|e| entry_err(&e))?;
-        Ok(bytes)
+        // The declared size only sizes the first allocation (it may be a lie): capped by what
+        // the compressed size can inflate to (deflate: at most 1032:1) and by 64 MiB.
+        let plausible = entry.compressed_size().saturating_mul(1032);
+        let capacity = entry.size().min(plausible).min(self.limit).min(1 << 26);
+        let mut bytes = Vec::with_capacity(capacity as usize);
+        match limits::read_limited(&mut entry, self.limit, &mut bytes) {
+            Ok(()) => Ok(bytes),
+            Err(LimitedReadError::Io(e)) => Err(entry_err(&e)),
+            Err(LimitedReadError::TooLarge) => Err(Error::file(
+                &path,
+                format!(
+                    "array \"{name}\": {}",
+                    limits::too_large("the zip entry", self.limit)
+                ),
+            )),
+        }
     }
 
     /// One array, any dtype and shape.
