@@ -1,34 +1,14 @@
 //! Bad KITTI input gives a one-line error naming the file and the problem, never a panic; and
 //! non-finite points are dropped and counted.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// A tiny sequence folder: `n` scans of `points_per_scan` finite points (a box of walls seen from
-/// the middle, so registration has something to lock onto), a calib with Tr, and poses.
+/// The common tiny sequence (`n` scans, calib) plus identity poses beside it.
 fn write_sequence(dir: &Path, n: usize) -> PathBuf {
-    let seq = dir.join("seq");
-    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
-    for frame in 0..n {
-        let mut bytes = Vec::new();
-        for i in 0..2000 {
-            let a = i as f32 * 0.0031415;
-            let (x, y, z) = (
-                10.0 * a.cos() - 0.5 * frame as f32,
-                8.0 * a.sin(),
-                (i % 7) as f32 * 0.3 - 1.0,
-            );
-            for v in [x, y, z, 0.5f32] {
-                bytes.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        std::fs::write(seq.join(format!("velodyne/{frame:06}.bin")), bytes).unwrap();
-    }
-    std::fs::write(
-        seq.join("calib.txt"),
-        "P0: 1 0 0 0 0 1 0 0 0 0 1 0\nTr: 0 -1 0 0 0 0 -1 0 1 0 0 0\n",
-    )
-    .unwrap();
+    let seq = common::write_kitti_sequence(dir, n);
     let identity = "1 0 0 0 0 1 0 0 0 0 1 0\n";
     std::fs::write(dir.join("poses.txt"), identity.repeat(n)).unwrap();
     seq

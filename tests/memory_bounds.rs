@@ -11,19 +11,8 @@ use std::process::{Command, Output};
 
 /// Exit code 1, one stderr line holding every needle, no panic, and `dir` holding only `keep`.
 fn assert_clean_failure(o: &Output, needles: &[&str], dir: &Path, keep: &[&str]) {
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    for needle in needles {
-        assert!(stderr.contains(needle), "{stderr} lacks {needle}");
-    }
-    let mut left: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    left.sort();
-    assert_eq!(left, keep, "left behind");
+    common::assert_one_line_failure(o, needles);
+    assert_eq!(common::entries(dir), keep, "left behind");
 }
 
 /// `gridslam ARGS` with `GRIDSLAM_MAX_DECOMPRESSED_MB` set to `limit_mb` (or unset).
@@ -130,37 +119,10 @@ fn an_npz_array_beyond_the_decompression_limit_is_refused() {
     assert_eq!(npz.vector_f64("ranges").unwrap().len(), 300_000);
 }
 
-/// A tiny KITTI sequence: `n` scans of a box of walls, a calib with Tr.
-fn write_sequence(dir: &Path, n: usize) -> std::path::PathBuf {
-    let seq = dir.join("seq");
-    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
-    for frame in 0..n {
-        let mut bytes = Vec::new();
-        for i in 0..2000 {
-            let a = i as f32 * 0.0031415;
-            let (x, y, z) = (
-                10.0 * a.cos() - 0.5 * frame as f32,
-                8.0 * a.sin(),
-                (i % 7) as f32 * 0.3 - 1.0,
-            );
-            for v in [x, y, z, 0.5f32] {
-                bytes.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        std::fs::write(seq.join(format!("velodyne/{frame:06}.bin")), bytes).unwrap();
-    }
-    std::fs::write(
-        seq.join("calib.txt"),
-        "P0: 1 0 0 0 0 1 0 0 0 0 1 0\nTr: 0 -1 0 0 0 0 -1 0 1 0 0 0\n",
-    )
-    .unwrap();
-    seq
-}
-
 #[test]
 fn a_kitti_scan_beyond_the_scan_limit_is_refused_before_it_is_read() {
     let dir = tempfile::tempdir().unwrap();
-    let seq = write_sequence(dir.path(), 3);
+    let seq = common::write_kitti_sequence(dir.path(), 3);
     // 65 MiB, a multiple of 16, sparse (no disk space used).
     let big = seq.join("velodyne/000001.bin");
     std::fs::OpenOptions::new()
@@ -202,7 +164,7 @@ fn an_absurd_ground_truth_pose_allocates_nothing_unbounded() {
     // bird's-eye view are sized by fixed limits, not by the extent. Run under a 4 GiB address
     // space limit, so that an allocation scaled by the extent would abort the run.
     let dir = tempfile::tempdir().unwrap();
-    let seq = write_sequence(dir.path(), 4);
+    let seq = common::write_kitti_sequence(dir.path(), 4);
     let gt = dir.path().join("poses.txt");
     std::fs::write(
         &gt,

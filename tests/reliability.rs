@@ -16,17 +16,8 @@ fn os(s: &str) -> &std::ffi::OsStr {
 /// Exit code 1, one stderr line holding every needle, no panic, and `dir` left as it was
 /// (`before` entries): no output folder, no `*.partial*`.
 fn assert_clean_failure(o: &Output, needles: &[&str], dir: &Path, before: usize) {
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    for needle in needles {
-        assert!(stderr.contains(needle), "{stderr} lacks {needle}");
-    }
-    let left: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    common::assert_one_line_failure(o, needles);
+    let left = common::entries(dir);
     assert_eq!(left.len(), before, "left behind: {left:?}");
 }
 

@@ -26,11 +26,18 @@ pub trait LocalMapIndex<const D: usize> {
     /// The correspondence target; None while nothing was inserted.
     fn target(&self) -> Option<&Self::Target>;
 
+    /// The voxel map every index keeps (it decides which points the local map holds).
+    fn voxel_map(&self) -> &VoxelMap<D>;
+
     /// The map points the correlative search's likelihood field is built from.
-    fn field_points(&self) -> Cow<'_, [Point<D>]>;
+    fn field_points(&self) -> Cow<'_, [Point<D>]> {
+        Cow::Owned(self.voxel_map().points())
+    }
 
     /// Every point of the local map, in a reproducible order.
-    fn map_points(&self) -> Vec<Point<D>>;
+    fn map_points(&self) -> Vec<Point<D>> {
+        self.voxel_map().points()
+    }
 
     /// Refuses a scan (sensor frame) predicted at `predicted` whose points, moved by up to
     /// `max_correction_m`, would make the index outgrow its bound; only the dense grid has one.
@@ -240,12 +247,8 @@ impl<const D: usize> LocalMapIndex<D> for KdTreeIndex<D> {
         self.target.as_ref()
     }
 
-    fn field_points(&self) -> Cow<'_, [Point<D>]> {
-        Cow::Owned(self.map.points())
-    }
-
-    fn map_points(&self) -> Vec<Point<D>> {
-        self.map.points()
+    fn voxel_map(&self) -> &VoxelMap<D> {
+        &self.map
     }
 }
 
@@ -269,12 +272,8 @@ impl<const D: usize> LocalMapIndex<D> for VoxelNeighbourhoodIndex<D> {
         (!self.map.is_empty()).then_some(&self.map)
     }
 
-    fn field_points(&self) -> Cow<'_, [Point<D>]> {
-        Cow::Owned(self.map.points())
-    }
-
-    fn map_points(&self) -> Vec<Point<D>> {
-        self.map.points()
+    fn voxel_map(&self) -> &VoxelMap<D> {
+        &self.map
     }
 }
 
@@ -315,12 +314,12 @@ impl<const D: usize> LocalMapIndex<D> for DenseGridIndex<D> {
         (!self.grid.is_empty()).then_some(&self.grid)
     }
 
-    fn field_points(&self) -> Cow<'_, [Point<D>]> {
-        Cow::Borrowed(self.grid.points())
+    fn voxel_map(&self) -> &VoxelMap<D> {
+        &self.map
     }
 
-    fn map_points(&self) -> Vec<Point<D>> {
-        self.map.points()
+    fn field_points(&self) -> Cow<'_, [Point<D>]> {
+        Cow::Borrowed(self.grid.points())
     }
 
     /// The grid is dense over the bounding box of the map points, so a corrupt range or pose
