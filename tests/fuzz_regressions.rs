@@ -139,7 +139,7 @@ fn npy_header_longer_than_the_file_is_refused_before_allocating() {
 /// fuzz target `npy`, timeout-e85ee3e6: a 347-byte file whose 118-byte version-1 header opens
 /// `{` and then 106 `[`. npyz's Python-literal parser (py_literal, pest) backtracks
 /// exponentially in the nesting depth: over 10 s (libFuzzer's timeout) on this one header.
-/// Brackets nested deeper than 8 are now refused before npyz sees the header.
+/// Brackets nested deeper than 3 are now refused before npyz sees the header.
 #[test]
 fn npy_header_nested_deeply_is_refused_before_parsing() {
     let bytes: &[u8] = &[
@@ -174,7 +174,7 @@ fn npy_header_nested_deeply_is_refused_before_parsing() {
     assert!(start.elapsed().as_secs_f64() < 1.0, "{:?}", start.elapsed());
     assert_eq!(
         e,
-        "bad npy header: brackets nested more than 8 deep (a numpy header is a dict with a \
+        "bad npy header: brackets nested more than 3 deep (a numpy header is a dict with a \
          shape tuple)"
     );
     let e = err_text(gridslam::dataset::clouds::parse_npy_cloud(
@@ -182,20 +182,35 @@ fn npy_header_nested_deeply_is_refused_before_parsing() {
         bytes,
     ));
     assert!(
-        e.starts_with("1.npy: bad npy header: brackets nested more than 8 deep"),
+        e.starts_with("1.npy: bad npy header: brackets nested more than 3 deep"),
         "{e}"
     );
-    // A real header (depth 2) still reads.
-    let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }".to_string();
+    // A real header (depth 2) still reads; a simple structured dtype (depth 3) is still
+    // refused by name, not by its nesting.
+    let ok = npy_with_header(
+        "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }",
+        &[1.5f64.to_le_bytes(), 2.5f64.to_le_bytes()].concat(),
+    );
+    let a = gridslam::dataset::npz::parse_npy(&ok).unwrap();
+    assert_eq!(a.data.to_f64(), vec![1.5, 2.5]);
+    let structured = npy_with_header(
+        "{'descr': [('x', '<f8')], 'fortran_order': False, 'shape': (1,), }",
+        &1.5f64.to_le_bytes(),
+    );
+    let e = gridslam::dataset::npz::parse_npy(&structured).unwrap_err();
+    assert!(e.contains("structured"), "{e}");
+}
+
+/// A version-1 `.npy` file with `header` (padded as numpy pads it) and `payload`.
+fn npy_with_header(header: &str, payload: &[u8]) -> Vec<u8> {
+    let mut h = header.to_string();
     while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
     h.push('\n');
-    let mut ok = b"\x93NUMPY\x01\x00".to_vec();
-    ok.extend((h.len() as u16).to_le_bytes());
-    ok.extend(h.as_bytes());
-    ok.extend(1.5f64.to_le_bytes());
-    ok.extend(2.5f64.to_le_bytes());
-    let a = gridslam::dataset::npz::parse_npy(&ok).unwrap();
-    assert_eq!(a.data.to_f64(), vec![1.5, 2.5]);
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((h.len() as u16).to_le_bytes());
+    bytes.extend(h.as_bytes());
+    bytes.extend(payload);
+    bytes
 }

@@ -394,12 +394,13 @@ pub fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), String> {
 }
 
 /// The deepest bracket nesting a `.npy` header may have: numpy writes a dict holding a shape
-/// tuple (depth 2; a structured dtype, which gridslam refuses anyway, a few more).
-pub const MAX_NPY_HEADER_NESTING: usize = 8;
+/// tuple (depth 2; a simple structured dtype, which gridslam refuses by name, depth 3).
+pub const MAX_NPY_HEADER_NESTING: usize = 3;
 
 /// Errors when the header's brackets nest deeper than [`MAX_NPY_HEADER_NESTING`]: npyz's
-/// Python-literal parser backtracks exponentially in the depth (100 `[` took over 10 s; found
-/// by `fuzz/`, target `npy`).
+/// Python-literal parser backtracks exponentially in the depth (100 `[` took over 10 s, found
+/// by `fuzz/`, target `npy`; under the fuzzer's instrumentation depth 5 took 6 ms, depth 7
+/// 23 ms, each level about doubling).
 fn check_npy_header_nesting(header: &[u8]) -> std::result::Result<(), String> {
     let mut depth = 0usize;
     for &b in header {
