@@ -54,11 +54,11 @@ pub struct PredictionConfig {
     pub calibrate_odometry: bool,
     /// Also learn the forward-distance scale c (off: c = 0), from the intervals that pass
     /// `calibration_min_forward_information`. Off by default, measured with
-    /// scripts/bench_logs.sh: on it cuts the error of the corrupted-odometry logs (whose
-    /// odometry is 2 % short; acapulco 0.28 → 0.09 m, orebro 0.78 → 0.16 m) but breaks MIT
-    /// CSAIL (0.44 → 3.4 m, ICP sliding along a long corridor) and worsens Intel (0.067 →
-    /// 0.084 m) and freiburg-101 (0.045 → 0.14 m). Without the corridor gate it is worse still
-    /// (Intel 0.14 m).
+    /// scripts/bench_logs.sh over the whole table: on, it cuts the error of the
+    /// corrupted-odometry logs (their odometry is 2 % short; acapulco 0.28-0.37 → 0.10-0.15 m,
+    /// orebro-s1 0.78 → 0.10 m, seattle ≤ 0.08 m) but breaks MIT CSAIL (0.44 → 3.3 m: along a
+    /// 40 m corridor ICP only repeats the prediction) and worsens ACES (0.093 → 0.131 m) and
+    /// edmonton-s1 (0.52 → 0.73 m).
     pub calibrate_forward_scale: bool,
     /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
     /// follows slow changes (load, floor, tyre wear).
