@@ -168,13 +168,13 @@ impl OdometryCalibration {
     }
 
     /// Learns from one interval between two registered scans: what odometry said, what
-    /// registration found, and the fraction of the registered scan's translation information
-    /// along the forward axis (1 where that is not known to be weak).
+    /// registration found, and (asked only when the forward scale is learned) the fraction of
+    /// the registered scan's translation information along the forward axis.
     pub fn observe(
         &mut self,
         odometry_increment: &Rigid2,
         registered_increment: &Rigid2,
-        forward_information: f64,
+        forward_information: impl FnOnce() -> f64,
     ) {
         if !self.config.calibrate_odometry {
             return;
@@ -199,7 +199,9 @@ impl OdometryCalibration {
         self.yaw_normal =
             prior + (self.yaw_normal - prior) * keep + regressors * regressors.transpose();
         self.yaw_rhs = self.yaw_rhs * keep + regressors * yaw_residual;
-        if forward_information >= self.config.calibration_min_forward_information {
+        if self.config.calibrate_forward_scale
+            && forward_information() >= self.config.calibration_min_forward_information
+        {
             // Weighted least squares of (reg − odo) = c · odo with weights 1 / |odo|: each
             // metre counts once, so one long interval of a sparse log (scans a metre apart)
             // does not outweigh the pseudo-data the way its squared length would.
@@ -279,7 +281,7 @@ mod tests {
             let forward_m = 0.05 + 0.05 * ((k % 7) as f64 / 6.0);
             let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
             let odometry = Rigid2::from_xy_yaw(forward_m, 0.0, yaw_rad);
-            calibration.observe(&odometry, &truth.apply(&odometry), 1.0);
+            calibration.observe(&odometry, &truth.apply(&odometry), || 1.0);
         }
         let learned = calibration.correction();
         assert!(
@@ -320,7 +322,7 @@ mod tests {
             for k in 0..3000 {
                 let yaw_rad = 0.03 * ((k % 11) as f64 - 5.0) / 5.0;
                 let odometry = Rigid2::from_xy_yaw(0.1, 0.0, yaw_rad);
-                calibration.observe(&odometry, &truth.apply(&odometry), forward_information);
+                calibration.observe(&odometry, &truth.apply(&odometry), || forward_information);
             }
             *calibration.correction()
         };
@@ -343,7 +345,7 @@ mod tests {
     fn calibration_ignores_outliers_and_can_be_off() {
         let mut calibration = OdometryCalibration::new(PredictionConfig::default());
         let odometry = Rigid2::from_xy_yaw(0.1, 0.0, 0.0);
-        calibration.observe(&odometry, &Rigid2::from_xy_yaw(0.1, 0.0, 0.3), 1.0);
+        calibration.observe(&odometry, &Rigid2::from_xy_yaw(0.1, 0.0, 0.3), || 1.0);
         assert_eq!((calibration.learned, calibration.rejected), (0, 1));
         assert_eq!(*calibration.correction(), OdometryCorrection::default());
         let off = OdometryCalibration::new(PredictionConfig {

@@ -257,11 +257,10 @@ pub fn match_scans(
             last_measured = None;
         } else if registered.icp.is_some() || i == 0 {
             if let Some(j) = last_measured {
-                let forward = nalgebra::Vector2::x();
                 calibration.observe(
                     &odometry[j].between(&odometry[i]),
                     &poses[j].between(&registered.pose),
-                    information_fraction_along(scan, &forward),
+                    || information_fraction_along(scan, &nalgebra::Vector2::x()),
                 );
             }
             last_measured = Some(i);
