@@ -163,12 +163,13 @@ impl<const D: usize> DenseGrid<D> {
     /// `search_radius_m` around `query` (so none lies within the radius).
     fn nothing_near(&self, query: &Point<D>) -> bool {
         let r = self.search_radius_m;
-        let mut lo = [0i64; D];
-        let mut hi = [0i64; D];
+        // The cells of the square's corners, filed as points are.
+        let mut lo = self.key_of(&query.add_scalar(-r));
+        let mut hi = self.key_of(&query.add_scalar(r));
         for i in 0..D {
             let last = self.dims[i] as i64 - 1;
-            lo[i] = (((query[i] - r) / self.cell_m).floor() as i64 - self.origin[i]).max(0);
-            hi[i] = (((query[i] + r) / self.cell_m).floor() as i64 - self.origin[i]).min(last);
+            lo[i] = (lo[i] - self.origin[i]).max(0);
+            hi[i] = (hi[i] - self.origin[i]).min(last);
             if lo[i] > hi[i] {
                 return true;
             }
