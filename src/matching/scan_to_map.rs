@@ -147,12 +147,15 @@ impl<const D: usize> ScanToMap<D> {
     /// A fallback for want of inliers alone: ICP found too little of the map to hold on to,
     /// yet did not pull the scan beyond the plausibility bounds of the prediction.
     fn sees_new_ground(&self, registered: &Registered<D>, predicted: &Rigid<D>) -> bool {
+        let bounds = &self.params.plausibility;
         registered.icp.as_ref().is_some_and(|r| {
-            let c = predicted.between(&r.transform);
-            let bounds = &self.params.plausibility;
             r.inlier_fraction < bounds.min_inlier_fraction
-                && c.translation.norm() <= bounds.max_correction_m
-                && c.rotation_angle() <= bounds.max_correction_rad
+                && corrects_within(
+                    predicted,
+                    r,
+                    bounds.max_correction_m,
+                    bounds.max_correction_rad,
+                )
         })
     }
 
@@ -249,10 +252,8 @@ impl<const D: usize> ScanToMap<D> {
         allowed_m: f64,
         allowed_rad: f64,
     ) -> bool {
-        let correction = predicted.between(&result.transform);
         result.inlier_fraction >= self.params.plausibility.min_inlier_fraction
-            && correction.translation.norm() <= allowed_m
-            && correction.rotation_angle() <= allowed_rad
+            && corrects_within(predicted, result, allowed_m, allowed_rad)
     }
 
     /// True when the prediction moved at least the correlative trigger since the last
@@ -324,11 +325,10 @@ impl<const D: usize> ScanToMap<D> {
             let seed = predicted.compose(&yaw_rotation(sign * k as f64 * retry.yaw_step_rad));
             self.align_from(source, target, &seed, prior, icp_params)
         };
+        // Greedy: ±1 step first; exhaustive: every step on both sides.
+        let both_sides_steps = if retry.greedy { 1 } else { retry.yaw_steps };
         let mut improving_sign = None;
-        for k in 1..=retry.yaw_steps {
-            if retry.greedy && k > 1 {
-                break;
-            }
+        for k in 1..=both_sides_steps.min(retry.yaw_steps) {
             for sign in [-1.0, 1.0] {
                 let candidate = from_yaw(k, sign);
                 if candidate.inlier_fraction > result.inlier_fraction {
@@ -440,6 +440,17 @@ impl<const D: usize> ScanToMap<D> {
     pub fn map_points(&self) -> Vec<Point<D>> {
         self.local_map.map_points()
     }
+}
+
+/// The result moved the scan no farther than `allowed_m` / `allowed_rad` from `predicted`.
+fn corrects_within<const D: usize>(
+    predicted: &Rigid<D>,
+    result: &IcpResult<D>,
+    allowed_m: f64,
+    allowed_rad: f64,
+) -> bool {
+    let correction = predicted.between(&result.transform);
+    correction.translation.norm() <= allowed_m && correction.rotation_angle() <= allowed_rad
 }
 
 /// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
