@@ -121,6 +121,7 @@ fn loop_closure_sections(out: &mut String, name: &str, config: &LoopClosureConfi
     section(out, &format!("{name}.candidates"), &config.candidates);
     section(out, &format!("{name}.verification"), &config.verification);
     section(out, &format!("{name}.gate"), &config.gate);
+    section(out, &format!("{name}.consistency"), &config.consistency);
     section(out, &format!("{name}.edges"), &config.edges);
     section(out, &format!("{name}.optimizer"), &config.optimizer);
 }
@@ -152,6 +153,7 @@ fn fields_of(path: &str) -> Option<&'static [&'static str]> {
             ".candidates" => Some(lc::CandidateConfig::FIELD_NAMES),
             ".verification" => Some(lc::VerificationConfig::FIELD_NAMES),
             ".gate" => Some(lc::GateConfig::FIELD_NAMES),
+            ".consistency" => Some(lc::ConsistencyConfig::FIELD_NAMES),
             ".edges" => Some(lc::EdgeConfig::FIELD_NAMES),
             ".optimizer" => Some(crate::graph::OptimizerConfig::FIELD_NAMES),
             _ => None,

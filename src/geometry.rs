@@ -236,6 +236,24 @@ pub fn project_to_rotation<const D: usize>(m: &SMatrix<f64, D, D>) -> SMatrix<f6
     SMatrix::<f64, D, D>::from_column_slice((&u * &v_t).as_slice())
 }
 
+/// Distance travelled (m) from the first position to each one, in order: the path length
+/// up to every pose of a trajectory.
+pub fn cumulative_distance_m<const D: usize>(
+    positions: impl IntoIterator<Item = Point<D>>,
+) -> Vec<f64> {
+    let mut travelled_m = Vec::new();
+    let mut total_m = 0.0;
+    let mut previous: Option<Point<D>> = None;
+    for p in positions {
+        if let Some(q) = previous {
+            total_m += (p - q).norm();
+        }
+        travelled_m.push(total_m);
+        previous = Some(p);
+    }
+    travelled_m
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

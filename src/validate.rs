@@ -327,7 +327,11 @@ impl Validate for LoopClosureConfig {
         k.non_negative("translation_m", self.keyframes.translation_m)?;
         k.non_negative("rotation_rad", self.keyframes.rotation_rad)?;
         let c = s.sub("candidates");
-        Section(&c).non_negative("radius_m", self.candidates.radius_m)?;
+        let c = Section(&c);
+        c.non_negative("radius_m", self.candidates.radius_m)?;
+        c.within("radius_per_m", self.candidates.radius_per_m, 0.0, 1.0)?;
+        // The correlative search of a wide candidate covers its radius: bounded work.
+        c.within("max_radius_m", self.candidates.max_radius_m, 0.0, 50.0)?;
         let v = s.sub("verification");
         let v = Section(&v);
         let ver = &self.verification;
@@ -340,6 +344,8 @@ impl Validate for LoopClosureConfig {
             MAX_ITERATIONS,
         )?;
         v.positive("fine_gate_m", ver.fine_gate_m)?;
+        v.angle("wide_window_rad", ver.wide_window_rad)?;
+        v.within("wide_cell_m", ver.wide_cell_m, 0.01, 1.0)?;
         v.count(
             "fine_max_iterations",
             ver.fine_max_iterations,
@@ -352,6 +358,14 @@ impl Validate for LoopClosureConfig {
         g.non_negative("max_inlier_rmse_m", self.gate.max_inlier_rmse_m)?;
         g.non_negative("max_correction_m", self.gate.max_correction_m)?;
         g.angle("max_correction_rad", self.gate.max_correction_rad)?;
+        let c = s.sub("consistency");
+        let c = Section(&c);
+        let consistency = &self.consistency;
+        c.non_negative("tolerance_m", consistency.tolerance_m)?;
+        c.non_negative("tolerance_per_m", consistency.tolerance_per_m)?;
+        c.angle("tolerance_rad", consistency.tolerance_rad)?;
+        c.non_negative("tolerance_rad_per_m", consistency.tolerance_rad_per_m)?;
+        c.non_negative("wide_support_m", consistency.wide_support_m)?;
         let e = s.sub("edges");
         let e = Section(&e);
         let edges = &self.edges;

@@ -163,23 +163,16 @@ fn one_cell_misalignment_is_tolerated_by_tol1_only() {
 }
 
 fn to_grid(map: &CellMap, origin_m: [f64; 2]) -> OccupancyGrid {
-    OccupancyGrid {
-        resolution_m: 0.05,
-        origin_m,
-        width: map.width,
-        height: map.height,
-        log_odds: map
-            .cells
-            .iter()
-            .map(|c| match c {
-                CellState::Occupied => 3.0,
-                CellState::Free => -3.0,
-                CellState::Unknown => 0.0,
-            })
-            .collect(),
-        hits: Vec::new(),
-        unknown_band: 0.5,
-    }
+    let log_odds: Vec<f32> = map
+        .cells
+        .iter()
+        .map(|c| match c {
+            CellState::Occupied => 3.0,
+            CellState::Free => -3.0,
+            CellState::Unknown => 0.0,
+        })
+        .collect();
+    OccupancyGrid::from_log_odds(0.05, origin_m, [map.width, map.height], &log_odds, 0.5)
 }
 
 fn gridslam(args: &[&str]) -> (bool, String, String) {

@@ -21,15 +21,7 @@ fn test_grid() -> OccupancyGrid {
     log_odds[2 * width + 3] = logit(0.2);
     log_odds[2 * width + 4] = logit(0.3);
     log_odds[2 * width + 5] = logit(0.55);
-    OccupancyGrid {
-        resolution_m: 0.1,
-        origin_m: [-1.0, 2.0],
-        width,
-        height,
-        log_odds,
-        hits: Vec::new(),
-        unknown_band: 0.1,
-    }
+    OccupancyGrid::from_log_odds(0.1, [-1.0, 2.0], [width, height], &log_odds, 0.1)
 }
 
 #[test]
@@ -168,7 +160,6 @@ fn map_server_rejects_empty_grid_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let mut grid = test_grid();
     grid.width = 0;
-    grid.log_odds.clear();
     let (pgm, yaml) = (dir.path().join("m.pgm"), dir.path().join("m.yaml"));
     let e = write_map_server(&pgm, &yaml, &grid)
         .unwrap_err()

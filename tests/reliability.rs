@@ -313,7 +313,7 @@ fn eval_map_scores_the_pgm_pair_like_the_png() {
     let d = dir.path();
     // A room: a wall ring around free space, unknown outside.
     let (w, h): (usize, usize) = (40, 30);
-    let log_odds = (0..w * h)
+    let log_odds: Vec<f32> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let ring = c.abs_diff(20).max(r.abs_diff(15));
@@ -324,15 +324,7 @@ fn eval_map_scores_the_pgm_pair_like_the_png() {
             }
         })
         .collect();
-    let grid = OccupancyGrid {
-        resolution_m: 0.05,
-        origin_m: [0.0, 0.0],
-        width: w,
-        height: h,
-        log_odds,
-        hits: Vec::new(),
-        unknown_band: 0.05,
-    };
+    let grid = OccupancyGrid::from_log_odds(0.05, [0.0, 0.0], [w, h], &log_odds, 0.05);
     write_map_png(&d.join("gt.png"), &grid, &[]).unwrap();
     write_map_server(&d.join("est.pgm"), &d.join("est.yaml"), &grid).unwrap();
     for est in ["est.pgm", "est.yaml"] {

@@ -27,15 +27,13 @@ fn frames_of(dir: &Path, simulation: &sim::Simulation) -> KinectFrames {
 
 /// An occupancy grid with the ground truth's geometry and every cell free.
 fn all_free(g: GridGeometry) -> OccupancyGrid {
-    OccupancyGrid {
-        resolution_m: g.resolution_m,
-        origin_m: g.origin_m,
-        width: g.width,
-        height: g.height,
-        log_odds: vec![-5.0; g.width * g.height],
-        hits: Vec::new(),
-        unknown_band: 1.0,
-    }
+    OccupancyGrid::from_log_odds(
+        g.resolution_m,
+        g.origin_m,
+        [g.width, g.height],
+        &vec![-5.0; g.width * g.height],
+        1.0,
+    )
 }
 
 #[test]

@@ -6,9 +6,11 @@ use gridslam::dataset::carmen::{self, LaserKind};
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
-/// Decompressed data per input: 4 MiB, far below the default (1 GiB), so that a decompression bomb
-/// is refused within libFuzzer's time and memory limits; the same check as with the default.
-const LIMIT: u64 = 4 << 20;
+/// Decompressed data per input: 40 KiB, far below the default (1 GiB), so that a decompression
+/// bomb is refused within libFuzzer's time and memory limits; the same check as with the default.
+/// Above two of the reader's 16 KiB chunks under the fuzzer (`cfg(fuzzing)`), so inputs still
+/// reach the threaded (multi-chunk) path.
+const LIMIT: u64 = 40 << 10;
 
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.clf");

@@ -6,9 +6,11 @@ use gridslam::dataset::npz::NpzFile;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
-/// Decompressed bytes per array: 4 MiB, far below the default (1 GiB), so that a deflate bomb is
-/// refused within libFuzzer's time and memory limits; the same check as with the default.
-const LIMIT: u64 = 4 << 20;
+/// Decompressed bytes per array: 32 KiB, far below the default (1 GiB), so that a deflate bomb is
+/// refused within libFuzzer's time and memory limits; the same check as with the default. Every
+/// accessor below inflates its array again, so the limit bounds the cost of an input eight times
+/// over (at 4 MiB the target ran under 200 executions a second, at 256 KiB near 60 under load).
+const LIMIT: u64 = 32 << 10;
 
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.npz");

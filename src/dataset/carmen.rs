@@ -226,6 +226,15 @@ fn next_chunk(decoder: &mut impl Read, size: u64) -> std::io::Result<Vec<u8>> {
     Ok(buf)
 }
 
+/// Decompressed bytes handed from the decompressing thread to the parser at a time.
+#[cfg(not(fuzzing))]
+const CHUNK: u64 = 1 << 20;
+/// Under the fuzzer (`cargo fuzz` sets `cfg(fuzzing)`) 16 KiB: the same code, but an input
+/// reaches the threaded path without inflating a megabyte, which kept the target near 120
+/// executions a second.
+#[cfg(fuzzing)]
+const CHUNK: u64 = 16 << 10;
+
 /// Decompresses on a second thread while this one parses (decompression dominates: ~0.4 s
 /// for Intel's 16 MB), handing over 1 MiB chunks cut at line ends. The first chunk is
 /// decompressed on this thread: a log shorter than one chunk needs no second thread. More than
@@ -236,7 +245,6 @@ fn parse_streaming(
     format: &str,
     limit: u64,
 ) -> Result<()> {
-    const CHUNK: u64 = 1 << 20;
     let path = parser.path;
     let corrupt =
         |e: std::io::Error| Error::file(path, format!("corrupt or truncated {format} data: {e}"));

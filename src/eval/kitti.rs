@@ -131,15 +131,7 @@ pub struct OdometryMetric {
 /// Cumulative ground-truth path length at each frame (m), as the devkit's
 /// `trajectoryDistances`.
 fn trajectory_distances(poses: &[Rigid3]) -> Vec<f64> {
-    let mut dist = Vec::with_capacity(poses.len());
-    let mut total = 0.0;
-    for (i, pose) in poses.iter().enumerate() {
-        if i > 0 {
-            total += (pose.translation - poses[i - 1].translation).norm();
-        }
-        dist.push(total);
-    }
-    dist
+    crate::geometry::cumulative_distance_m(poses.iter().map(|p| p.translation))
 }
 
 /// The devkit's `calcSequenceErrors` + averaging: for every 10th first frame and every length,

@@ -24,6 +24,18 @@ pub struct CandidateConfig {
     pub min_index_gap: usize,
     /// Proximity candidates: at most this many per (newer) pose, nearest first.
     pub max_per_pose: usize,
+    /// Proximity candidates: the radius also grows by this fraction (m/m) of the distance
+    /// travelled between the two poses, the drift the estimate may have gathered since
+    /// (0 = `radius_m` only). A pair beyond `radius_m` is *wide*: 2D verifies it from a
+    /// correlative search over that radius (`[loop_closure.verification] wide_*`), and keeps
+    /// it only with a second view of its loop (`[loop_closure.consistency] wide_support_m`).
+    /// Off by default, measured with scripts/bench_logs.sh at 0.03 and `max_radius_m = 4`:
+    /// orebro-s1 0.78 → 0.19 m, belgioioso-s1 0.25 → 0.21 m, MIT CSAIL 0.441 → 0.424 m, but
+    /// edmonton-s1 0.52 → 1.33 m and -s3 0.44 → 1.11 m (wide closures aliased along corridors
+    /// that agree with each other) and Intel's loop closing 0.8 → 8.8 s.
+    pub radius_per_m: f64,
+    /// Proximity candidates: the grown radius is at most this (m).
+    pub max_radius_m: f64,
 }
 
 impl Default for CandidateConfig {
@@ -33,6 +45,8 @@ impl Default for CandidateConfig {
             radius_m: 2.0,
             min_index_gap: 50,
             max_per_pose: 3,
+            radius_per_m: 0.0,
+            max_radius_m: 2.0,
         }
     }
 }
@@ -52,7 +66,17 @@ pub struct Candidate {
     pub newer: usize,
     /// Distance between the two positions (m).
     pub distance_m: f64,
+    /// The radius (m) the pair was searched within (its grown radius; 0 for fixed-interval
+    /// pairs).
+    pub radius_m: f64,
     pub kind: CandidateKind,
+}
+
+impl Candidate {
+    /// Found only thanks to the radius growth: farther apart than the base radius.
+    pub fn is_wide(&self, base_radius_m: f64) -> bool {
+        self.kind == CandidateKind::Proximity && self.distance_m > base_radius_m
+    }
 }
 
 /// The positions (translations, m) of poses, the input of the searches below.
@@ -74,41 +98,89 @@ pub fn fixed_interval_candidates<const D: usize>(
             older: k - interval,
             newer: k,
             distance_m: (positions[k] - positions[k - interval]).norm(),
+            radius_m: 0.0,
             kind: CandidateKind::Interval,
         })
         .collect()
 }
 
-/// Pairs (i, j), i + min_index_gap < j, with ‖p_i − p_j‖ ≤ radius_m; at most `max_per_pose`
-/// per j, nearest first (ties by index).
+/// How far proximity candidates reach: `radius_m`, grown by `radius_per_m` of the distance
+/// travelled between the two poses up to `max_radius_m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reach {
+    pub radius_m: f64,
+    pub radius_per_m: f64,
+    pub max_radius_m: f64,
+}
+
+impl Reach {
+    /// A fixed radius.
+    pub fn fixed(radius_m: f64) -> Self {
+        Self {
+            radius_m,
+            radius_per_m: 0.0,
+            max_radius_m: radius_m,
+        }
+    }
+
+    /// The radius (m) for two poses `travelled_m` apart along the trajectory.
+    pub fn radius_for(&self, travelled_m: f64) -> f64 {
+        let grown = self.radius_m + self.radius_per_m * travelled_m;
+        grown.min(self.max_radius_m.max(self.radius_m))
+    }
+
+    /// The largest radius any pair can get.
+    fn largest(&self) -> f64 {
+        if self.radius_per_m > 0.0 {
+            self.max_radius_m.max(self.radius_m)
+        } else {
+            self.radius_m
+        }
+    }
+}
+
+/// Pairs (i, j), i + min_index_gap < j, with ‖p_i − p_j‖ within the pair's radius
+/// ([`Reach::radius_for`] of the distance travelled from i to j along `positions`); at most
+/// `max_per_pose` per j, nearest first (ties by index), and pairs beyond the base radius only
+/// for a j with none within it.
 pub fn proximity_candidates<const D: usize>(
     positions: &[Point<D>],
-    radius_m: f64,
+    reach: Reach,
     min_index_gap: usize,
     max_per_pose: usize,
 ) -> Vec<Candidate> {
-    if positions.is_empty() || max_per_pose == 0 || radius_m.is_nan() || radius_m <= 0.0 {
+    let largest_m = reach.largest();
+    if positions.is_empty() || max_per_pose == 0 || largest_m.is_nan() || largest_m <= 0.0 {
         return Vec::new();
     }
+    let travelled_m = crate::geometry::cumulative_distance_m(positions.iter().copied());
     let coords: Vec<[f64; D]> = positions.iter().map(|p| (*p).into()).collect();
     let tree: ImmutableKdTree<f64, D> = ImmutableKdTree::new_from_slice(&coords);
-    let radius_sq = radius_m * radius_m;
     let mut out = Vec::new();
     for (j, q) in coords.iter().enumerate() {
-        let mut near: Vec<(f64, usize)> = tree
-            .within::<SquaredEuclidean>(q, radius_sq)
+        let mut near: Vec<(f64, usize, f64)> = tree
+            .within::<SquaredEuclidean>(q, largest_m * largest_m)
             .into_iter()
             .map(|nn| (nn.distance, nn.item as usize))
             .filter(|&(_, i)| i + min_index_gap < j)
+            .map(|(d2, i)| (d2, i, reach.radius_for(travelled_m[j] - travelled_m[i])))
+            .filter(|&(d2, _, radius_m)| d2 <= radius_m * radius_m)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // A pose with a pair within the base radius gets no wide one: the grown radius is for
+        // places the estimate has lost, and every wide pair costs a correlative search.
+        let base_sq = reach.radius_m * reach.radius_m;
+        if near.first().is_some_and(|n| n.0 <= base_sq) {
+            near.retain(|n| n.0 <= base_sq);
+        }
         out.extend(
             near.into_iter()
                 .take(max_per_pose)
-                .map(|(d2, i)| Candidate {
+                .map(|(d2, i, radius_m)| Candidate {
                     older: i,
                     newer: j,
                     distance_m: d2.sqrt(),
+                    radius_m,
                     kind: CandidateKind::Proximity,
                 }),
         );
@@ -123,12 +195,13 @@ pub fn loop_closure_candidates<const D: usize>(
     config: &CandidateConfig,
 ) -> Vec<Candidate> {
     let mut all = fixed_interval_candidates(positions, config.interval);
-    let proximity = proximity_candidates(
-        positions,
-        config.radius_m,
-        config.min_index_gap,
-        config.max_per_pose,
-    );
+    let reach = Reach {
+        radius_m: config.radius_m,
+        radius_per_m: config.radius_per_m,
+        max_radius_m: config.max_radius_m,
+    };
+    let proximity =
+        proximity_candidates(positions, reach, config.min_index_gap, config.max_per_pose);
     for c in proximity {
         if !all.iter().any(|a| a.older == c.older && a.newer == c.newer) {
             all.push(c);
@@ -171,7 +244,7 @@ mod tests {
     fn proximity_finds_the_second_lap_only() {
         let positions = two_laps();
         // Neighbouring poses are 0.628 m apart; radius 0.7 m catches k ± 1 and k ± 100 (± 1).
-        let c = proximity_candidates(&positions, 0.7, 10, 1);
+        let c = proximity_candidates(&positions, Reach::fixed(0.7), 10, 1);
         // One per pose of the second lap, plus pose 99 closing the first lap onto pose 0.
         assert_eq!(c.len(), 101);
         assert_eq!((c[0].older, c[0].newer), (0, 99));
@@ -180,11 +253,11 @@ mod tests {
             assert_eq!(cand.newer - cand.older, 100, "{cand:?}");
             assert!(cand.distance_m < 1e-9);
         }
-        let c3 = proximity_candidates(&positions, 0.7, 10, 3);
+        let c3 = proximity_candidates(&positions, Reach::fixed(0.7), 10, 3);
         // Pose 100 sees 0 and 1 (199 − 100 is not older); later poses see three.
         assert_eq!(c3.iter().filter(|c| c.newer == 100).count(), 2);
         assert_eq!(c3.iter().filter(|c| c.newer == 150).count(), 3);
-        assert!(proximity_candidates(&positions, 0.7, 150, 3).len() < c3.len());
+        assert!(proximity_candidates(&positions, Reach::fixed(0.7), 150, 3).len() < c3.len());
     }
 
     #[test]
@@ -194,6 +267,8 @@ mod tests {
             radius_m: 0.7,
             min_index_gap: 10,
             max_per_pose: 1,
+            radius_per_m: 0.0,
+            max_radius_m: 0.7,
         };
         let c = loop_closure_candidates(&two_laps(), &config);
         // (0, 100) is found by both searches and kept once, as an interval candidate.
@@ -208,5 +283,38 @@ mod tests {
             (c[1].older, c[1].newer, c[1].kind),
             (0, 100, CandidateKind::Interval)
         );
+    }
+
+    #[test]
+    fn the_radius_grows_with_the_distance_travelled() {
+        // The second lap drifted 3 m sideways: pose k + 100 lies 3 m from pose k.
+        let mut positions = two_laps();
+        for p in &mut positions[100..] {
+            p.x += 3.0;
+        }
+        // A fixed radius finds only where the two circles cross, never the revisit k + 100.
+        let fixed = proximity_candidates(&positions, Reach::fixed(0.7), 10, 1);
+        assert!(fixed.iter().all(|c| c.newer - c.older != 100), "{fixed:?}");
+        // One lap is 62.8 m: 0.7 m + 5 % of it is 3.8 m, capped at 4 m.
+        let reach = Reach {
+            radius_m: 0.7,
+            radius_per_m: 0.05,
+            max_radius_m: 4.0,
+        };
+        assert!((reach.radius_for(20.0) - 1.7).abs() < 1e-12);
+        assert_eq!(reach.radius_for(1000.0), 4.0);
+        let grown = proximity_candidates(&positions, reach, 10, 1);
+        let wide: Vec<&Candidate> = grown.iter().filter(|c| c.is_wide(0.7)).collect();
+        assert!(!wide.is_empty());
+        for c in &wide {
+            assert!(c.distance_m <= c.radius_m && c.radius_m <= 4.0, "{c:?}");
+        }
+        // Pose 150 pairs with pose 50, 3 m away, one lap travelled between them.
+        let at_150 = grown
+            .iter()
+            .find(|c| c.newer == 150)
+            .expect("a candidate at 150");
+        assert_eq!(at_150.older, 50);
+        assert!((at_150.distance_m - 3.0).abs() < 1e-9, "{at_150:?}");
     }
 }

@@ -5,6 +5,7 @@ use crate::graph::OptimizerConfig;
 use serde::{Deserialize, Serialize};
 
 pub use super::candidates::CandidateConfig;
+pub use super::consistency::ConsistencyConfig;
 
 /// Loop closing: keyframes, candidates, verification by ICP, the acceptance gate, the pose
 /// graph's edges and its optimiser.
@@ -26,6 +27,8 @@ pub struct LoopClosureConfig {
     pub verification: VerificationConfig,
     /// When a registered candidate is accepted.
     pub gate: GateConfig,
+    /// Which of a round's gated closures agree with each other (the others are rejected).
+    pub consistency: ConsistencyConfig,
     /// The pose graph's edges.
     pub edges: EdgeConfig,
     /// The optimiser.
@@ -72,6 +75,14 @@ pub struct VerificationConfig {
     pub fine_gate_m: f64,
     /// Most iterations of the fine ICP.
     pub fine_max_iterations: usize,
+    /// 2D, wide candidates (beyond `[candidates] radius_m`): the correlative search that
+    /// seeds their ICP covers the candidate's grown radius in translation and this half-width
+    /// (rad) in rotation: drift that moved two views of a place metres apart also turned
+    /// them, beyond the reach of ICP from the prior.
+    pub wide_window_rad: f64,
+    /// 2D, wide candidates: cell size (m) of the search's likelihood field (its translation
+    /// step; ICP refines what lies between).
+    pub wide_cell_m: f64,
 }
 
 /// The acceptance gate on the fine ICP's result.
@@ -140,9 +151,12 @@ impl Default for LoopClosureConfig {
                 radius_m: 2.0,
                 min_index_gap: 30,
                 max_per_pose: 2,
+                radius_per_m: 0.0,
+                max_radius_m: 2.0,
             },
             verification: VerificationConfig::default(),
             gate: GateConfig::default(),
+            consistency: ConsistencyConfig::default(),
             edges: EdgeConfig::default(),
             optimizer: OptimizerConfig::default(),
         }
@@ -167,6 +181,8 @@ impl LoopClosureConfig {
                 radius_m: 10.0,
                 min_index_gap: 10,
                 max_per_pose: 1,
+                radius_per_m: 0.0,
+                max_radius_m: 10.0,
             },
             verification: VerificationConfig {
                 submap_half_width: 0,
@@ -177,6 +193,7 @@ impl LoopClosureConfig {
                 coarse_source_stride: 1,
                 fine_gate_m: 2.0,
                 fine_max_iterations: 100,
+                ..VerificationConfig::default()
             },
             gate: GateConfig {
                 min_inlier_fraction: 0.6,
@@ -184,6 +201,7 @@ impl LoopClosureConfig {
                 max_correction_m: 5.0,
                 max_correction_rad: std::f64::consts::PI,
             },
+            consistency: ConsistencyConfig::default(),
             edges: EdgeConfig {
                 odometry_sigma_m: 0.05,
                 odometry_sigma_rad: 0.002,
@@ -215,6 +233,8 @@ impl Default for VerificationConfig {
             coarse_source_stride: 3,
             fine_gate_m: 0.15,
             fine_max_iterations: 30,
+            wide_window_rad: 0.5,
+            wide_cell_m: 0.1,
         }
     }
 }

@@ -4,19 +4,23 @@
 //! The caller builds the pose graph's nodes and odometry chain ([`odometry_chain`]) and says
 //! which nodes are *places* with scans ([`Places`]). Each round then proposes candidates
 //! between places (fixed-interval and proximity, [`candidates`]), verifies each by ICP
-//! ([`verify`]: an optional coarse stage, a fine stage, the acceptance gate), adds the accepted
-//! ones as Cauchy-kernel edges, and optimises (first with a widened kernel, then the
+//! ([`verify`]: an optional coarse stage, a fine stage, the acceptance gate), keeps the gated
+//! ones that agree with each other ([`consistency`]), adds them as Cauchy-kernel edges, and
+//! optimises (first with a widened kernel, then the
 //! configured one). The result is plain data: the graph, every attempt, one report.
 
 pub mod candidates;
 pub mod config;
+pub mod consistency;
 pub mod keyframe_graph;
 pub mod places;
 pub mod verify;
+pub mod wide;
 
 pub use candidates::{Candidate, CandidateKind};
 pub use config::{
-    CandidateConfig, EdgeConfig, GateConfig, KeyframeConfig, LoopClosureConfig, VerificationConfig,
+    CandidateConfig, ConsistencyConfig, EdgeConfig, GateConfig, KeyframeConfig, LoopClosureConfig,
+    VerificationConfig,
 };
 pub use keyframe_graph::{LoopClosing, close_loops_2d};
 pub use places::{KeyframeScan, KeyframeScans, KeyframeSelector, Places};
@@ -26,6 +30,7 @@ use crate::error::Result;
 use crate::geometry::Rigid;
 use crate::graph::{Edge, Kernel, OptimizeReport, PoseGraph, PoseGroup, optimize};
 use crate::matching::KdTarget;
+use consistency::{ClosureMeasurement, consistent_subset};
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::time::Instant;
@@ -57,6 +62,8 @@ pub struct LoopClosureReport {
     pub tried: usize,
     pub accepted: usize,
     pub rejected: usize,
+    /// Of the rejected: passed the gate but disagreed with the round's other closures.
+    pub inconsistent: usize,
     pub fixed_interval: ClosureCounts,
     pub proximity: ClosureCounts,
     /// g2o χ² of the graph (all verified edges) at the input estimate, and after optimising.
@@ -80,6 +87,8 @@ pub struct ClosureAttempt {
     /// How far the registration moved the prior (m).
     pub correction_m: f64,
     pub accepted: bool,
+    /// Passed the gate, rejected by the pairwise consistency check.
+    pub inconsistent: bool,
 }
 
 /// The back-end's output.
@@ -151,11 +160,16 @@ where
             break;
         }
         let verified = verify_all(places, &graph.poses, &candidates, config);
-        for (candidate, result) in candidates.iter().zip(&verified) {
+        let consistent =
+            consistent_among_gated(places, &graph.poses, &candidates, &verified, config);
+        for ((candidate, result), consistent) in candidates.iter().zip(&verified).zip(consistent) {
+            let accepted = result.accepted && consistent;
+            let inconsistent = result.accepted && !consistent;
             match candidate.kind {
-                CandidateKind::Interval => report.fixed_interval.add(result.accepted),
-                CandidateKind::Proximity => report.proximity.add(result.accepted),
+                CandidateKind::Interval => report.fixed_interval.add(accepted),
+                CandidateKind::Proximity => report.proximity.add(accepted),
             }
+            report.inconsistent += usize::from(inconsistent);
             attempts.push(ClosureAttempt {
                 older: places.pose_index(candidate.older),
                 newer: places.pose_index(candidate.newer),
@@ -163,9 +177,10 @@ where
                 inlier_fraction: result.inlier_fraction,
                 inlier_rmse_m: result.inlier_rmse_m,
                 correction_m: result.correction_m,
-                accepted: result.accepted,
+                accepted,
+                inconsistent,
             });
-            if result.accepted {
+            if accepted {
                 let (from, to) = (places.node(candidate.older), places.node(candidate.newer));
                 let mut edge = Edge::new(from, to, result.t_older_newer, closure_information);
                 edge.kernel = Some(kernel);
@@ -207,6 +222,36 @@ where
     })
 }
 
+/// For each verified candidate, whether it survives the pairwise consistency check among the
+/// round's gated ones (candidates that failed the gate count as consistent: they are rejected
+/// anyway).
+fn consistent_among_gated<P: Places<D>, const D: usize>(
+    places: &P,
+    nodes: &[Rigid<D>],
+    candidates: &[Candidate],
+    verified: &[Verification<D>],
+    config: &LoopClosureConfig,
+) -> Vec<bool> {
+    let gated: Vec<usize> = (0..verified.len())
+        .filter(|&k| verified[k].accepted)
+        .collect();
+    let closures: Vec<ClosureMeasurement<D>> = gated
+        .iter()
+        .map(|&k| ClosureMeasurement {
+            older: places.node(candidates[k].older),
+            newer: places.node(candidates[k].newer),
+            t_older_newer: verified[k].t_older_newer,
+            wide: candidates[k].is_wide(config.candidates.radius_m),
+        })
+        .collect();
+    let kept = consistent_subset(&closures, nodes, &config.consistency);
+    let mut consistent = vec![true; verified.len()];
+    for (&k, keep) in gated.iter().zip(kept) {
+        consistent[k] = keep;
+    }
+    consistent
+}
+
 /// Gives every edge in `edges` a Cauchy kernel of this width.
 fn set_cauchy_width<G: PoseGroup>(edges: &mut [Edge<G>], width: f64) {
     for edge in edges {
@@ -237,9 +282,36 @@ fn verify_all<P: Places<D>, const D: usize>(
             .expect("every centre has a target")];
         let source = places.source(c.newer, nodes);
         let prior = nodes[places.node(c.older)].between(&nodes[places.node(c.newer)]);
-        verify(&source, target, &prior, &config.verification, &config.gate)
+        if c.is_wide(config.candidates.radius_m) {
+            verify_wide(&source, target, &prior, c, config)
+        } else {
+            verify(&source, target, &prior, &config.verification, &config.gate)
+        }
     };
     in_two_halves(candidates, verify_one)
+}
+
+/// [`verify`] from the seed of a correlative search over the wide candidate's window
+/// ([`wide::wide_seed`]); the correction is reported against the prior.
+fn verify_wide<const D: usize>(
+    source: &[crate::geometry::Point<D>],
+    target: &KdTarget<D>,
+    prior: &Rigid<D>,
+    candidate: &Candidate,
+    config: &LoopClosureConfig,
+) -> Verification<D> {
+    let Some(seed) = wide::wide_seed(
+        source,
+        target.points(),
+        prior,
+        candidate,
+        &config.verification,
+    ) else {
+        return Verification::rejected(prior);
+    };
+    let mut verified = verify(source, target, &seed, &config.verification, &config.gate);
+    verified.correction_m = prior.between(&verified.t_older_newer).translation.norm();
+    verified
 }
 
 /// `items.iter().map(f)` with the second half on another thread, results in input order.

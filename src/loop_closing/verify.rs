@@ -20,6 +20,19 @@ pub struct Verification<const D: usize> {
     pub accepted: bool,
 }
 
+impl<const D: usize> Verification<D> {
+    /// Nothing registered: the prior, rejected.
+    pub fn rejected(prior: &Rigid<D>) -> Self {
+        Self {
+            t_older_newer: *prior,
+            inlier_fraction: 0.0,
+            inlier_rmse_m: f64::NAN,
+            correction_m: 0.0,
+            accepted: false,
+        }
+    }
+}
+
 /// Aligns `source` (the newer place's points, its frame) to `target` (the older place's
 /// points, its frame) starting from `prior` = `T_older_newer`, and applies the gate.
 pub fn verify<const D: usize>(
@@ -30,13 +43,7 @@ pub fn verify<const D: usize>(
     gate: &GateConfig,
 ) -> Verification<D> {
     if target.len() < MIN_POINTS || source.len() < MIN_POINTS {
-        return Verification {
-            t_older_newer: *prior,
-            inlier_fraction: 0.0,
-            inlier_rmse_m: f64::NAN,
-            correction_m: 0.0,
-            accepted: false,
-        };
+        return Verification::rejected(prior);
     }
     let stage = |max_iterations: usize, max_correspondence_m: f64| IcpParams {
         max_iterations,

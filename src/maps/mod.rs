@@ -4,5 +4,6 @@ pub mod bev;
 pub mod bresenham;
 pub mod occupancy;
 pub mod texture;
+pub mod tiles;
 
 pub use occupancy::{MappingConfig, OccupancyGrid, build_map};

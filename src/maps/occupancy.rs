@@ -1,5 +1,7 @@
 //! Log-odds occupancy grid.
 
+use super::tiles::{TILE_CELLS, TILE_SIDE_CELLS, TiledCells, tile_range};
+
 /// What a cell is believed to be.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CellState {
@@ -12,7 +14,9 @@ pub enum CellState {
 ///
 /// Cell (col, row) covers world x ∈ [origin_x + col·res, origin_x + (col+1)·res) and
 /// y ∈ [origin_y + row·res, ...): row 0 is the *lowest* y (ROS map_server convention for the
-/// origin; image writers flip rows so north is up).
+/// origin; image writers flip rows so north is up). `width` × `height` is the whole map, what
+/// the image writers draw; the cells are stored in tiles allocated where rays wrote
+/// (`maps::tiles`), so memory follows the area seen, not that box.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OccupancyGrid {
     /// Cell size (m).
@@ -21,18 +25,91 @@ pub struct OccupancyGrid {
     pub origin_m: [f64; 2],
     pub width: usize,
     pub height: usize,
-    /// Row-major log-odds, `log_odds[row * width + col]`; 0 = unknown.
-    pub log_odds: Vec<f32>,
-    /// Row-major count of beam endpoints that fell in each cell (what
-    /// [`OccupancyGrid::suppress_spill`] compares); empty for grids not built from scans.
-    pub hits: Vec<u32>,
     /// |log-odds| below this counts as unknown.
     pub unknown_band: f32,
+    /// Lattice coordinates of cell (0, 0): where it sits among the tiles, which growth keeps.
+    origin_cell: [i64; 2],
+    /// Log-odds (0 = unknown) and the count of beam endpoints that fell in each cell (what
+    /// [`OccupancyGrid::suppress_spill`] compares).
+    cells: TiledCells,
+    /// Whether endpoint counts were kept: grids built from scans, not from an image.
+    counts_hits: bool,
 }
 
 impl OccupancyGrid {
+    /// A grid of `width` × `height` cells from row-major log-odds (`log_odds[row * width +
+    /// col]`), without endpoint counts: ground truth, maps read back, tests.
+    ///
+    /// # Panics
+    /// If `log_odds` does not hold `width` × `height` values.
+    pub fn from_log_odds(
+        resolution_m: f64,
+        origin_m: [f64; 2],
+        [width, height]: [usize; 2],
+        log_odds: &[f32],
+        unknown_band: f32,
+    ) -> Self {
+        assert_eq!(
+            log_odds.len(),
+            width * height,
+            "log-odds for {width}x{height}"
+        );
+        let mut grid = Self {
+            resolution_m,
+            origin_m,
+            width,
+            height,
+            unknown_band,
+            origin_cell: [0, 0],
+            cells: TiledCells::default(),
+            counts_hits: false,
+        };
+        if width > 0 && height > 0 {
+            let (first, last) = tile_range([0, 0], [width as i64 - 1, height as i64 - 1]);
+            grid.cells.cover(first, last);
+        }
+        for (i, &l) in log_odds.iter().enumerate() {
+            if l != 0.0 {
+                grid.set_log_odds(i % width, i / width, l);
+            }
+        }
+        grid
+    }
+
+    /// The lattice coordinates of cell (col, row).
+    fn lattice(&self, col: i64, row: i64) -> [i64; 2] {
+        [self.origin_cell[0] + col, self.origin_cell[1] + row]
+    }
+
+    /// Log-odds of a cell inside the grid (0 = unknown).
+    pub fn log_odds(&self, col: usize, row: usize) -> f32 {
+        self.cells.log_odds(self.lattice(col as i64, row as i64))
+    }
+
+    /// Beam endpoints that fell in a cell inside the grid (0 for a grid without counts).
+    pub fn hits(&self, col: usize, row: usize) -> u32 {
+        self.cells.hits(self.lattice(col as i64, row as i64))
+    }
+
+    /// Sets the log-odds of a cell inside the grid.
+    ///
+    /// # Panics
+    /// If the cell is outside the grid.
+    pub fn set_log_odds(&mut self, col: usize, row: usize, log_odds: f32) {
+        assert!(
+            col < self.width && row < self.height,
+            "cell ({col}, {row}) outside the grid"
+        );
+        *self.cells.cell_mut(self.lattice(col as i64, row as i64)).0 = log_odds;
+    }
+
+    /// Cells held in memory: the allocated tiles' (each cell 8 bytes: log-odds and count).
+    pub fn allocated_cells(&self) -> usize {
+        self.cells.allocated_tiles() * TILE_CELLS
+    }
+
     pub fn state(&self, col: usize, row: usize) -> CellState {
-        let l = self.log_odds[row * self.width + col];
+        let l = self.log_odds(col, row);
         if l > self.unknown_band {
             CellState::Occupied
         } else if l < -self.unknown_band {
@@ -44,7 +121,7 @@ impl OccupancyGrid {
 
     /// Occupancy probability of a cell, 1 / (1 + e^−l).
     pub fn probability(&self, col: usize, row: usize) -> f64 {
-        1.0 / (1.0 + (-(self.log_odds[row * self.width + col] as f64)).exp())
+        1.0 / (1.0 + (-(self.log_odds(col, row) as f64)).exp())
     }
 
     /// The cell containing world point (x, y), if inside the grid.
@@ -100,9 +177,14 @@ pub struct MappingConfig {
     /// every cell. (Demo: 0.1 → 0.5 raised the occupied IoU by 0.03–0.04 at three ICP
     /// settings.)
     pub spill_min_hit_fraction: f64,
-    /// Largest grid (cells) a map may grow to, and the scan matcher's dense grid too: 2^27
-    /// cells = 1 GiB of map (log-odds and hit count, 8 bytes a cell), 580 m × 580 m at 5 cm.
-    /// A scan that would need more is refused with its index and pose (a corrupt pose or
+    /// Most cells a map may hold in memory, and the scan matcher's dense grid too: 2^27
+    /// cells = 1 GiB of map (log-odds and hit count, 8 bytes a cell), 580 m × 580 m of seen
+    /// ground at 5 cm. Both store cells in tiles allocated where scans reach (a map in 64 × 64
+    /// cells, the matcher's grid in 8 × 8), so what counts is the tiles touched × their cells
+    /// plus one cell per tile slot over the bounding box (a pointer or index, about a cell's
+    /// size), not the bounding box: a drifting or long thin track costs what it saw. A scan
+    /// that could bring the count beyond this (the tiles under the scan's box, or for the
+    /// matcher a new tile per point) is refused with its index and pose (a corrupt pose or
     /// range would otherwise ask for terabytes).
     pub max_map_cells: usize,
 }
@@ -134,9 +216,10 @@ impl OccupancyGrid {
             origin_m: [0.0, 0.0],
             width: 0,
             height: 0,
-            log_odds: Vec::new(),
-            hits: Vec::new(),
             unknown_band: config.unknown_band as f32,
+            origin_cell: [0, 0],
+            cells: TiledCells::default(),
+            counts_hits: true,
         }
     }
 
@@ -150,7 +233,8 @@ impl OccupancyGrid {
 
     /// Grows the grid (keeping every cell's value) so the box [min, max] (m) fits with
     /// `margin_m` to spare. Growth snaps to whole cells so existing cells keep their position.
-    /// A grid that would exceed `max_cells` (or a box that is not finite) is refused, the grid
+    /// A scan whose box would bring the cells allocated to more than `max_cells` (see
+    /// [`OccupancyGrid::cells_needed`]), or a box that is not finite, is refused, the grid
     /// left as it was.
     pub fn ensure_contains(
         &mut self,
@@ -160,10 +244,7 @@ impl OccupancyGrid {
         max_cells: usize,
     ) -> Result<(), MapTooLarge> {
         let growth = self.plan_growth(min, max, margin_m);
-        if self.width > 0 && growth.shift_cells == [0.0; 2] && growth.size_cells == self.size() {
-            return Ok(());
-        }
-        let cells = growth.size_cells[0] * growth.size_cells[1];
+        let cells = self.cells_needed(&growth, min, max, max_cells);
         // False for NaN too: a box that is not finite is refused.
         let fits = cells <= max_cells as f64;
         if !fits {
@@ -174,23 +255,58 @@ impl OccupancyGrid {
                 max_cells,
             });
         }
-        // At most `max_cells` cells: every count below is a small whole number.
-        let [new_w, new_h] = growth.size_cells.map(|c| c as usize);
-        let [shift_c, shift_r] = growth.shift_cells.map(|c| c as usize);
-        let mut log_odds = vec![0.0f32; new_w * new_h];
-        let mut hits = vec![0u32; new_w * new_h];
-        for row in 0..self.height {
-            let src = row * self.width..(row + 1) * self.width;
-            let start = (row + shift_r) * new_w + shift_c;
-            log_odds[start..start + self.width].copy_from_slice(&self.log_odds[src.clone()]);
-            hits[start..start + self.width].copy_from_slice(&self.hits[src]);
+        if self.width > 0 && growth.shift_cells == [0.0; 2] && growth.size_cells == self.size() {
+            return Ok(());
         }
+        // Within the bound: every count below is a small whole number.
+        self.origin_cell = growth.origin_cells.map(|c| c as i64);
         self.origin_m = growth.origin_m;
-        self.width = new_w;
-        self.height = new_h;
-        self.log_odds = log_odds;
-        self.hits = hits;
+        [self.width, self.height] = growth.size_cells.map(|c| c as usize);
+        let last = [self.width, self.height].map(|n| n as i64 - 1);
+        let (first_tile, last_tile) = tile_range(self.origin_cell, self.lattice(last[0], last[1]));
+        self.cells.cover(first_tile, last_tile);
         Ok(())
+    }
+
+    /// The cells the grid would hold after `growth` and the rays of a scan within [min, max]
+    /// (m): one per tile slot over the grown grid (a pointer, the size of a cell), plus the
+    /// cells of the tiles allocated and of those under the scan's box not allocated yet (rays
+    /// write only there). Floating point, so a corrupt box gives a huge or NaN count.
+    fn cells_needed(&self, growth: &Growth, min: [f64; 2], max: [f64; 2], max_cells: usize) -> f64 {
+        let side = TILE_SIDE_CELLS as f64;
+        let tile_of = |cell: f64| (cell / side).floor();
+        let tiles_between = |a: [f64; 2], b: [f64; 2]| {
+            (tile_of(b[0]) - tile_of(a[0]) + 1.0) * (tile_of(b[1]) - tile_of(a[1]) + 1.0)
+        };
+        let first = growth.origin_cells;
+        let last = [0, 1].map(|a| first[a] + growth.size_cells[a] - 1.0);
+        let slots = tiles_between(first, last);
+        // The scan's corner cells as `cell_index` will find them after the growth.
+        let lattice_of = |p: [f64; 2]| {
+            [0, 1].map(|a| ((p[a] - growth.origin_m[a]) / self.resolution_m).floor() + first[a])
+        };
+        let (scan_first, scan_last) = (lattice_of(min), lattice_of(max));
+        let allocated = self.cells.allocated_tiles() as f64;
+        let scan_tiles = tiles_between(scan_first, scan_last);
+        // Lattice coordinates beyond 2^40 cells (5e10 m at 5 cm) are corrupt, and would
+        // overflow the integer cell arithmetic.
+        let sane = [first, last, scan_first, scan_last]
+            .iter()
+            .flatten()
+            .all(|c| c.abs() < (1u64 << 40) as f64);
+        if !sane {
+            return f64::INFINITY;
+        }
+        // Counting exactly walks the scan's tiles: only when they could fit.
+        let affordable = allocated + (max_cells / TILE_CELLS) as f64 + 1.0;
+        let new_tiles = match scan_tiles <= affordable {
+            true => self.cells.unallocated_in(
+                scan_first.map(|c| tile_of(c) as i64),
+                scan_last.map(|c| tile_of(c) as i64),
+            ) as f64,
+            false => scan_tiles,
+        };
+        slots + (allocated + new_tiles) * TILE_CELLS as f64
     }
 
     /// (width, height) in cells, as floating point like [`Growth`].
@@ -210,6 +326,7 @@ impl OccupancyGrid {
             let last = [0, 1].map(|a| (max[a] / res).floor() + margin_cells);
             return Growth {
                 origin_m: first.map(|c| c * res),
+                origin_cells: first,
                 size_cells: [0, 1].map(|a| last[a] - first[a] + 1.0),
                 shift_cells: [0.0; 2],
             };
@@ -217,6 +334,7 @@ impl OccupancyGrid {
         let size = self.size();
         let mut growth = Growth {
             origin_m: self.origin_m,
+            origin_cells: self.origin_cell.map(|c| c as f64),
             size_cells: size,
             shift_cells: [0.0; 2],
         };
@@ -234,6 +352,7 @@ impl OccupancyGrid {
                 0.0
             };
             growth.origin_m[a] = self.origin_m[a] - below * res;
+            growth.origin_cells[a] -= below;
             growth.size_cells[a] = size[a] + below + above;
             growth.shift_cells[a] = below;
         }
@@ -282,15 +401,15 @@ impl OccupancyGrid {
         }
         self.ensure_contains(min, max, config.growth_margin_m, config.max_map_cells)?;
         let (sc, sr) = self.cell_index(sensor_world[0], sensor_world[1]);
-        let width = self.width;
+        let [col0, row0] = self.origin_cell;
         let (hit, miss) = (config.log_odds_hit as f32, config.log_odds_miss as f32);
         let (lo, hi) = (config.log_odds_min as f32, config.log_odds_max as f32);
         for p in endpoints_world {
             let (p, is_hit) = clip(p);
             let (ec, er) = self.cell_index(p[0], p[1]);
-            let cells = &mut self.log_odds;
+            let cells = &mut self.cells;
             super::bresenham::for_each_cell(sc, sr, ec, er, |c, r| {
-                let l = &mut cells[r as usize * width + c as usize];
+                let (l, _) = cells.cell_mut([col0 + c, row0 + r]);
                 let delta = if is_hit && c == ec && r == er {
                     hit
                 } else {
@@ -299,7 +418,7 @@ impl OccupancyGrid {
                 *l = (*l + delta).clamp(lo, hi);
             });
             if is_hit {
-                self.hits[er as usize * width + ec as usize] += 1;
+                *self.cells.cell_mut([col0 + ec, row0 + er]).1 += 1;
             }
         }
         Ok(())
@@ -311,31 +430,46 @@ impl OccupancyGrid {
     /// (the far side of an outer wall), so without this walls grow a ragged second row. Cells
     /// with free evidence keep it; a grid without hit counts is left as it is.
     pub fn suppress_spill(&mut self, min_fraction: f64) {
-        if min_fraction <= 0.0 || self.hits.len() != self.log_odds.len() {
+        if min_fraction <= 0.0 || !self.counts_hits {
             return;
         }
-        let (w, h) = (self.width, self.height);
+        let origins: Vec<[i64; 2]> = self.cells.allocated_origins().collect();
         let mut suppressed = Vec::new();
-        for row in 0..h {
-            for col in 0..w {
-                let i = row * w + col;
-                if self.log_odds[i] <= self.unknown_band {
-                    continue;
-                }
-                let mut strongest = 0u32;
-                for r in row.saturating_sub(1)..(row + 2).min(h) {
-                    for c in col.saturating_sub(1)..(col + 2).min(w) {
-                        strongest = strongest.max(self.hits[r * w + c]);
+        // Cells of tiles never written are unknown: only the allocated tiles can hold spill.
+        for origin in origins {
+            for dy in 0..TILE_SIDE_CELLS {
+                for dx in 0..TILE_SIDE_CELLS {
+                    let cell = [origin[0] + dx, origin[1] + dy];
+                    if self.is_spill(cell, min_fraction) {
+                        suppressed.push(cell);
                     }
-                }
-                if (self.hits[i] as f64) < min_fraction * strongest as f64 {
-                    suppressed.push(i);
                 }
             }
         }
-        for i in suppressed {
-            self.log_odds[i] = 0.0;
+        for cell in suppressed {
+            *self.cells.cell_mut(cell).0 = 0.0;
         }
+    }
+
+    /// Whether the cell at lattice coordinates `cell` is occupied, inside the grid, with
+    /// fewer endpoints than `min_fraction` of the most among itself and its 8 neighbours in
+    /// the grid.
+    fn is_spill(&self, cell: [i64; 2], min_fraction: f64) -> bool {
+        let [col, row] = [0, 1].map(|a| cell[a] - self.origin_cell[a]);
+        let (w, h) = (self.width as i64, self.height as i64);
+        if col < 0 || row < 0 || col >= w || row >= h {
+            return false;
+        }
+        if self.cells.log_odds(cell) <= self.unknown_band {
+            return false;
+        }
+        let mut strongest = 0u32;
+        for r in (row - 1).max(0)..(row + 2).min(h) {
+            for c in (col - 1).max(0)..(col + 2).min(w) {
+                strongest = strongest.max(self.cells.hits(self.lattice(c, r)));
+            }
+        }
+        (self.cells.hits(cell) as f64) < min_fraction * strongest as f64
     }
 }
 
@@ -439,6 +573,8 @@ struct Growth {
     origin_m: [f64; 2],
     /// Its (width, height) in cells.
     size_cells: [f64; 2],
+    /// Lattice coordinates of its cell (0, 0).
+    origin_cells: [f64; 2],
     /// Where the old cell (0, 0) lands in it (cells).
     shift_cells: [f64; 2],
 }
@@ -474,148 +610,4 @@ impl MapTooLarge {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geometry::{Point, Rigid2};
-
-    #[test]
-    fn wall_scan_marks_free_and_occupied() {
-        let config = MappingConfig::default();
-        // A robot at the origin facing +x sees a wall at x = 2 m from y = −1 to 1 m.
-        let scan: Vec<Point<2>> = (0..=40)
-            .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
-            .collect();
-        let grid = build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config).unwrap();
-        let (c, r) = grid.cell_of(2.01, 0.01).unwrap();
-        assert_eq!(grid.state(c, r), CellState::Occupied);
-        let (c, r) = grid.cell_of(1.0, 0.01).unwrap();
-        assert_eq!(grid.state(c, r), CellState::Free);
-        let (c, r) = grid.cell_of(3.0, 0.01).unwrap();
-        assert_eq!(grid.state(c, r), CellState::Unknown);
-        let (c, r) = grid.cell_of(-1.0, 0.0).unwrap();
-        assert_eq!(grid.state(c, r), CellState::Unknown);
-    }
-
-    #[test]
-    fn spill_behind_a_wall_is_suppressed() {
-        // A wall at x = 2.025 m (the middle of a 5 cm cell) seen 200 times from the origin;
-        // one endpoint in 100 lands 5 cm behind it, where no beam ever passes.
-        let config = MappingConfig::default();
-        let mut grid = OccupancyGrid::new(&config);
-        for k in 0..200 {
-            let x = if k % 100 == 7 { 2.075 } else { 2.025 };
-            let endpoints: Vec<[f64; 2]> = (0..20).map(|i| [x, -0.5 + i as f64 * 0.05]).collect();
-            grid.integrate_scan([0.0, 0.0], &endpoints, &config)
-                .unwrap();
-        }
-        let behind = grid.cell_of(2.075, 0.01).unwrap();
-        assert_eq!(grid.state(behind.0, behind.1), CellState::Occupied);
-        grid.suppress_spill(config.spill_min_hit_fraction);
-        let wall = grid.cell_of(2.025, 0.01).unwrap();
-        assert_eq!(grid.state(wall.0, wall.1), CellState::Occupied);
-        assert_eq!(grid.state(behind.0, behind.1), CellState::Unknown);
-        // The wall's end cells (fewer hits than their neighbours along the wall, but not
-        // below the fraction) stay.
-        let end = grid.cell_of(2.025, 0.46).unwrap();
-        assert_eq!(grid.state(end.0, end.1), CellState::Occupied);
-    }
-
-    #[test]
-    fn a_reading_beyond_the_range_limit_clears_free_space_only_up_to_it() {
-        let config = MappingConfig {
-            growth_margin_m: 0.5,
-            max_range_m: 10.0,
-            ..MappingConfig::default()
-        };
-        let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[80.0, 0.0], [2.0, 1.0]], &config)
-            .unwrap();
-        // The grid covers 10 m of the long ray plus the margin, not 80 m.
-        let extent_m = grid.width as f64 * config.resolution_m;
-        assert!(extent_m < 11.5, "{extent_m} m");
-        let state_at = |x: f64, y: f64| {
-            let (c, r) = grid.cell_of(x, y).unwrap();
-            grid.state(c, r)
-        };
-        assert_eq!(state_at(5.0, 0.0), CellState::Free);
-        assert_eq!(state_at(9.9, 0.0), CellState::Free);
-        assert_eq!(state_at(2.0, 1.0), CellState::Occupied);
-        assert_eq!(grid.hits.iter().sum::<u32>(), 1);
-    }
-
-    #[test]
-    fn growing_keeps_cells_in_place() {
-        let config = MappingConfig {
-            growth_margin_m: 0.5,
-            ..MappingConfig::default()
-        };
-        let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[1.0, 0.0]], &config)
-            .unwrap();
-        let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
-        let before = grid.log_odds[r * grid.width + c];
-        grid.integrate_scan([0.0, 0.0], &[[-20.0, 15.0]], &config)
-            .unwrap();
-        let (c, r) = grid.cell_of(1.0, 0.0).unwrap();
-        assert_eq!(grid.log_odds[r * grid.width + c], before);
-        assert!(grid.cell_of(-20.0, 15.0).is_some());
-    }
-
-    #[test]
-    fn last_snapshot_is_the_built_map() {
-        let config = MappingConfig::default();
-        // A wall at x = 2 m seen from three poses, the middle one too close to be integrated.
-        let scan: Vec<Point<2>> = (0..=40)
-            .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
-            .collect();
-        let scans = vec![scan.clone(), scan.clone(), scan];
-        let poses = [
-            Rigid2::identity(),
-            Rigid2::from_xy_yaw(0.01, 0.0, 0.0),
-            Rigid2::from_xy_yaw(0.5, 0.2, 0.1),
-        ];
-        let mut builder = MapBuilder::new(Point::<2>::zeros(), &config);
-        let integrated: Vec<bool> = scans
-            .iter()
-            .zip(&poses)
-            .map(|(s, p)| builder.add_scan(s, p).unwrap())
-            .collect();
-        assert_eq!(integrated, [true, false, true]);
-        let built = build_map(&scans, &poses, Point::<2>::zeros(), &config).unwrap();
-        assert_eq!(builder.snapshot(), built);
-        assert_eq!(builder.into_grid(), built);
-    }
-
-    #[test]
-    fn a_map_beyond_the_cell_limit_is_refused_and_left_unchanged() {
-        let config = MappingConfig::default();
-        let mut grid = OccupancyGrid::new(&config);
-        grid.integrate_scan([0.0, 0.0], &[[2.0, 0.0]], &config)
-            .unwrap();
-        let before = grid.clone();
-        // One corrupt pose 1e9 m away would need ~4e13 cells (a reading that long from a
-        // sane pose is cut at max_range_m instead).
-        let e = grid
-            .integrate_scan([1e9, 0.0], &[[1e9 + 2.0, 0.0]], &config)
-            .unwrap_err();
-        assert!(e.cells > config.max_map_cells as f64);
-        assert_eq!(grid, before);
-        let pose = Rigid2::from_xy_yaw(1e9, 0.0, 0.0);
-        let e_nan = grid
-            .integrate_scan([0.0, 0.0], &[[f64::NAN, 0.0]], &config)
-            .unwrap_err();
-        assert!(
-            e_nan
-                .at_scan(3, &pose)
-                .to_string()
-                .contains("not a finite number")
-        );
-        assert_eq!(grid, before);
-        let message = e.at_scan(7, &pose).to_string();
-        assert!(
-            message.starts_with("scan 7 at pose x = 1000000000 m")
-                && message.contains("mapping.max_map_cells = 134217728"),
-            "{message}"
-        );
-    }
-}
+mod tests;

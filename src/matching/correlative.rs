@@ -10,6 +10,7 @@
 //! cell by cell (branch and bound: a coarse score bounds every fine score below it), so the
 //! answer is the exact best cell of the whole window.
 
+use crate::geometry::{Point, Rigid};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the correlative seed search (`[matching.correlative]`).
@@ -17,18 +18,25 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct CorrelativeParams {
     /// Seed ICP from a correlative search (2D only) when the fit from the prediction (after
-    /// the yaw retries) is poor or implausible, or the prediction moved far since the last
-    /// registered scan; the ICP result from the search's pose replaces the first one when it
-    /// fits the local map's likelihood field better by `min_score_gain`. Off by default: on
-    /// the benchmark (scripts/bench_logs.sh) it cuts the fallbacks of the sparse
-    /// corrupted-odometry logs and MIT CSAIL's error, but worsens others (ACES ATE, acapulco).
+    /// the yaw retries) is implausible (it would fall back to the prediction), poor, or the
+    /// prediction moved far since the last registered scan; the ICP result from the search's
+    /// pose replaces the first one when it fits the local map's likelihood field better by
+    /// `min_score_gain`. On by default, for implausible fits only (the triggers below off):
+    /// measured with scripts/bench_logs.sh, the rescue changes no log's ATE but MIT CSAIL's,
+    /// where it rescues a fast turn after an odometry stall (scan 1584) whose fallback
+    /// otherwise enters the map at the wrong pose. Without it, MIT's ATE flips between 0.44 and
+    /// 3.1-3.3 m under perturbations of 0.2 % of an unrelated parameter; with it, 0.30-0.47 m.
+    /// The triggers on poor fits and large motions (searching far more scans) worsened the
+    /// table: ACES ATE 0.093 → 0.204 m, edmonton-s3 0.44 → 0.97 m, 3-4× the time per scan.
     pub enabled: bool,
-    /// "Poor": the fit keeps fewer inliers than this fraction of the scan.
+    /// "Poor": the fit keeps fewer inliers than this fraction of the scan (0 = not a trigger;
+    /// a fit below `[matching.plausibility] min_inlier_fraction` is implausible anyway).
     pub trigger_inlier_fraction: f64,
-    /// "Moved far": at least this far (m) since the last registered scan ...
+    /// "Moved far": at least this far (m) since the last registered scan (0 = not a
+    /// trigger) ...
     pub trigger_translation_m: f64,
-    /// ... or turned at least this much (rad). Odometry errors grow with the motion, and a seed
-    /// outside ICP's basin converges to a wrong one.
+    /// ... or turned at least this much (rad; 0 = not a trigger). Odometry errors grow with
+    /// the motion, and a seed outside ICP's basin converges to a wrong one.
     pub trigger_rotation_rad: f64,
     /// Least gain in mean likelihood (0..1) for the searched fit to replace the first one: the
     /// field is quantised to cells, so small differences are noise, not a better basin.
@@ -59,10 +67,10 @@ pub struct CorrelativeParams {
 impl Default for CorrelativeParams {
     fn default() -> Self {
         Self {
-            enabled: false,
-            trigger_inlier_fraction: 0.6,
-            trigger_translation_m: 0.25,
-            trigger_rotation_rad: 0.15,
+            enabled: true,
+            trigger_inlier_fraction: 0.0,
+            trigger_translation_m: 0.0,
+            trigger_rotation_rad: 0.0,
             min_score_gain: 0.05,
             min_score: 0.5,
             window_m: 1.0,
@@ -482,6 +490,56 @@ fn block_max(values: &[f32], width: usize, height: usize, k: usize) -> Vec<f32> 
         }
     }
     out
+}
+
+/// The planar coordinates (the first two axes) of points.
+pub fn planar_points<const D: usize>(points: &[Point<D>]) -> Vec<[f64; 2]> {
+    points.iter().map(|p| [p[0], p[1]]).collect()
+}
+
+/// One search of `points_sensor` (planar, sensor frame) around `prior` on the field of
+/// `map_points`: the field (to score other poses on) and the best pose as a transform (None
+/// without scan points in range). The scan matcher's rescue and the wide loop-closure
+/// verification both start here.
+pub fn search_around<const D: usize>(
+    map_points: &[Point<D>],
+    points_sensor: &[[f64; 2]],
+    prior: &Rigid<D>,
+    params: &CorrelativeParams,
+) -> (LikelihoodField, Option<Rigid<D>>) {
+    let centre = pose2_of(prior);
+    let map = map_points.iter().map(|p| [p[0], p[1]]);
+    let field = field_for_search(map, points_sensor, &centre, params);
+    let found = search(&field, points_sensor, &centre, params).map(|m| rigid_of(&m.pose));
+    (field, found)
+}
+
+/// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
+pub fn pose2_of<const D: usize>(t: &Rigid<D>) -> Pose2 {
+    Pose2 {
+        x: t.translation[0],
+        y: t.translation[1],
+        yaw: t.rotation[(1, 0)].atan2(t.rotation[(0, 0)]),
+    }
+}
+
+/// A planar pose as a transform (only meaningful for D = 2).
+pub fn rigid_of<const D: usize>(p: &Pose2) -> Rigid<D> {
+    let mut t = yaw_rotation::<D>(p.yaw);
+    t.translation[0] = p.x;
+    t.translation[1] = p.y;
+    t
+}
+
+/// A rotation by `yaw` (rad) in the plane of the first two axes (about z in 3D).
+pub fn yaw_rotation<const D: usize>(yaw: f64) -> Rigid<D> {
+    let mut t = Rigid::<D>::identity();
+    let (s, c) = yaw.sin_cos();
+    t.rotation[(0, 0)] = c;
+    t.rotation[(0, 1)] = -s;
+    t.rotation[(1, 0)] = s;
+    t.rotation[(1, 1)] = c;
+    t
 }
 
 #[cfg(test)]

@@ -1,53 +1,68 @@
-//! Exact nearest-neighbour search in a dense grid of cells, for maps that grow point by point:
+//! Exact nearest-neighbour search in a grid of cells, for maps that grow point by point:
 //! inserting is O(1) (no kd-tree rebuilds), and a query looks at the cells ring by ring around
 //! the query's cell until no closer point can exist or the search radius is passed.
 //!
-//! Generic over the dimension, but the grid is dense over the map's bounding box, so it suits
-//! the 2D robot (Intel: 40 m × 40 m at 5 cm = 640 k cells, 2.5 MB), not a 3D city block.
+//! Cells are stored in tiles of `TILE_CELLS`^D cells, allocated when a point first falls in
+//! them: memory follows the tiles the local map occupies, not the bounding box of every point
+//! ever inserted (acapulco-s1's 80 m readings spread the box over 65 M cells, 260 MB dense).
+//! Only a slot per tile (4 bytes, the size of one dense cell) spans the box. Generic over the
+//! dimension; it suits the 2D robot, not a 3D city block.
 
 use crate::geometry::Point;
 use crate::matching::icp::NearestNeighbours;
 use crate::matching::voxel::voxel_key;
 
-/// No point / end of a cell's list.
+/// No point / end of a cell's list / no tile in a slot.
 const NONE: u32 = u32::MAX;
 
-/// Cells added on every side whenever a point falls outside the grid, so growth is rare.
-const GROWTH_MARGIN_CELLS: i64 = 64;
-
-/// Cells per axis of a block, the unit of the occupancy counts that let a query far from
-/// every point return at once: a scan's points on new ground would otherwise visit every
+/// Cells per axis of a tile. A tile is also the unit of the point counts that let a query far
+/// from every point return at once: a scan's points on new ground would otherwise visit every
 /// cell within the search radius (441 at 0.5 m over 5 cm cells), most of a scan's search time.
-const BLOCK_CELLS: i64 = 8;
+const TILE_CELLS: i64 = 1 << TILE_SHIFT;
 
-/// A grid over a box that would need more cells than the grid's bound allows.
+/// log2 of `TILE_CELLS`: the per-cell lookups of the search are shifts and masks.
+const TILE_SHIFT: u32 = 3;
+
+/// Tiles added on every side of the slot box whenever a point falls outside it (64 cells), so
+/// growth is rare.
+const GROWTH_MARGIN_TILES: i64 = 8;
+
+/// A grid whose planned allocation would exceed the grid's bound.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GridTooLarge {
-    /// Cells the grid over the box would need (a float: a corrupt box overflows any integer).
+    /// Cells the grid would need (a float: a corrupt box overflows any integer).
     pub cells: f64,
     pub cell_m: f64,
     pub max_cells: usize,
 }
 
-/// A point set in a dense grid of `cell_m` cells; queries return the exact nearest point within
-/// [`DenseGrid::search_radius_m`] (nothing beyond it).
+/// A point set in a tiled grid of `cell_m` cells; queries return the exact nearest point
+/// within [`DenseGrid::search_radius_m`] (nothing beyond it).
 #[derive(Clone, Debug)]
 pub struct DenseGrid<const D: usize> {
     cell_m: f64,
-    /// Integer cell coordinates of the grid's first cell, and the number of cells per axis.
+    /// Integer cell coordinates of the slot box's first cell (a multiple of `TILE_CELLS`), and
+    /// the number of tiles per axis of the box.
     origin: [i64; D],
-    dims: [usize; D],
-    /// First point of each cell (index into `points`), then `next` links within the cell.
-    head: Vec<u32>,
+    tile_dims: [usize; D],
+    /// Row-major over the box: the index of the tile allocated there, or `NONE`.
+    slots: Vec<u32>,
+    /// `TILE_CELLS`^D cells per allocated tile, row-major within the tile: the first point of
+    /// each cell (index into `points`), then `next` links within the cell.
+    heads: Vec<u32>,
+    /// Points per allocated tile.
+    tile_points: Vec<u32>,
     next: Vec<u32>,
     points: Vec<Point<D>>,
-    /// Points per block of `BLOCK_CELLS`^D cells (row-major over `block_dims`).
-    block_points: Vec<u32>,
-    block_dims: [usize; D],
     /// Queries ignore points farther than this (m).
     pub search_radius_m: f64,
     /// Most cells [`DenseGrid::check_extent`] lets the grid plan for.
     max_cells: usize,
+}
+
+/// Cells of one tile.
+fn cells_per_tile<const D: usize>() -> usize {
+    (TILE_CELLS as usize).pow(D as u32)
 }
 
 impl<const D: usize> DenseGrid<D> {
@@ -55,12 +70,12 @@ impl<const D: usize> DenseGrid<D> {
         Self {
             cell_m,
             origin: [0; D],
-            dims: [0; D],
-            head: Vec::new(),
+            tile_dims: [0; D],
+            slots: Vec::new(),
+            heads: Vec::new(),
+            tile_points: Vec::new(),
             next: Vec::new(),
             points: Vec::new(),
-            block_points: Vec::new(),
-            block_dims: [0; D],
             search_radius_m,
             max_cells: usize::MAX,
         }
@@ -71,15 +86,26 @@ impl<const D: usize> DenseGrid<D> {
         self.max_cells = max_cells;
     }
 
-    /// Refuses a box (m, low and high corners) whose grid, with the growth margin on every
-    /// side, would need more than the bound's cells. The grid is dense over its points'
-    /// bounding box, so its owner checks the box its points may reach before inserting them:
-    /// a corrupt range or pose would otherwise allocate without bound.
-    pub fn check_extent(&self, lo: &[f64; D], hi: &[f64; D]) -> Result<(), GridTooLarge> {
-        let side = |axis: usize| {
-            (hi[axis] - lo[axis]) / self.cell_m + 2.0 * GROWTH_MARGIN_CELLS as f64 + 1.0
+    /// Refuses to insert `new_points` more points within the box (m, low and high corners) when
+    /// the grid could then need more than its bound's cells: one per tile slot of the box (with
+    /// the growth margin on every side), plus the cells of the tiles allocated so far and of one
+    /// new tile per new point (the most they can touch). Its owner checks the box its points
+    /// may reach before inserting them: a corrupt range or pose would otherwise allocate
+    /// without bound.
+    pub fn check_extent(
+        &self,
+        lo: &[f64; D],
+        hi: &[f64; D],
+        new_points: usize,
+    ) -> Result<(), GridTooLarge> {
+        let tiles_along = |axis: usize| {
+            (hi[axis] - lo[axis]) / (self.cell_m * TILE_CELLS as f64)
+                + 2.0 * GROWTH_MARGIN_TILES as f64
+                + 2.0
         };
-        let cells: f64 = (0..D).map(side).product();
+        let slots: f64 = (0..D).map(tiles_along).product();
+        let tiles = (self.tile_points.len() + new_points) as f64;
+        let cells = slots + tiles * cells_per_tile::<D>() as f64;
         if cells <= self.max_cells as f64 {
             return Ok(());
         }
@@ -88,6 +114,11 @@ impl<const D: usize> DenseGrid<D> {
             cell_m: self.cell_m,
             max_cells: self.max_cells,
         })
+    }
+
+    /// Cells of the tiles allocated now (what the points cost beyond the slots).
+    pub fn allocated_cells(&self) -> usize {
+        self.tile_points.len() * cells_per_tile::<D>()
     }
 
     pub fn len(&self) -> usize {
@@ -103,10 +134,12 @@ impl<const D: usize> DenseGrid<D> {
         &self.points
     }
 
-    /// Removes every point (keeps the allocation and the bounds).
+    /// Removes every point and frees every tile (a re-fill allocates only the tiles of the
+    /// points that remain); keeps the slot box.
     pub fn clear(&mut self) {
-        self.head.fill(NONE);
-        self.block_points.fill(0);
+        self.slots.fill(NONE);
+        self.heads.clear();
+        self.tile_points.clear();
         self.next.clear();
         self.points.clear();
     }
@@ -116,19 +149,33 @@ impl<const D: usize> DenseGrid<D> {
         if !self.contains_key(&key) {
             self.grow_to(&key);
         }
-        let cell = self.cell_index(&key);
+        let (slot, cell) = self.slot_and_cell(&key);
+        let tile = match self.slots[slot] {
+            NONE => self.allocate_tile(slot),
+            tile => tile as usize,
+        };
         let index = u32::try_from(self.points.len()).expect("fewer than 4 billion points");
+        let head = &mut self.heads[tile * cells_per_tile::<D>() + cell];
         self.points.push(*p);
-        self.next.push(self.head[cell]);
-        self.head[cell] = index;
-        let block = self.block_index(&key);
-        self.block_points[block] += 1;
+        self.next.push(*head);
+        *head = index;
+        self.tile_points[tile] += 1;
     }
 
     pub fn extend(&mut self, points: &[Point<D>]) {
         for p in points {
             self.insert(p);
         }
+    }
+
+    /// An empty tile for `slot`; returns its index.
+    fn allocate_tile(&mut self, slot: usize) -> usize {
+        let tile = self.tile_points.len();
+        self.slots[slot] = u32::try_from(tile).expect("fewer than 4 billion tiles");
+        self.tile_points.push(0);
+        self.heads
+            .resize(self.heads.len() + cells_per_tile::<D>(), NONE);
+        tile
     }
 
     /// The cell of `p`: the voxel key, so a grid of map-voxel cells files a point where the
@@ -138,28 +185,36 @@ impl<const D: usize> DenseGrid<D> {
     }
 
     fn contains_key(&self, key: &[i64; D]) -> bool {
-        (0..D).all(|i| key[i] >= self.origin[i] && key[i] < self.origin[i] + self.dims[i] as i64)
+        (0..D).all(|i| {
+            key[i] >= self.origin[i]
+                && key[i] < self.origin[i] + self.tile_dims[i] as i64 * TILE_CELLS
+        })
     }
 
-    /// Row-major index of a key inside the grid.
-    fn cell_index(&self, key: &[i64; D]) -> usize {
-        key.iter()
-            .zip(&self.origin)
-            .zip(&self.dims)
-            .fold(0, |index, ((k, o), n)| index * n + (k - o) as usize)
+    /// The slot (row-major over the box) of the tile holding a key inside the box, and the
+    /// key's cell (row-major) within that tile.
+    fn slot_and_cell(&self, key: &[i64; D]) -> (usize, usize) {
+        self.locate(key).expect("a key inside the box")
     }
 
-    /// Row-major index of the block holding a key inside the grid.
-    fn block_index(&self, key: &[i64; D]) -> usize {
-        key.iter()
-            .zip(&self.origin)
-            .zip(&self.block_dims)
-            .fold(0, |index, ((k, o), n)| {
-                index * n + ((k - o) / BLOCK_CELLS) as usize
-            })
+    /// [`DenseGrid::slot_and_cell`] of a key, `None` outside the box: one pass of shifts, as
+    /// the search runs it for every cell it visits.
+    #[inline]
+    fn locate(&self, key: &[i64; D]) -> Option<(usize, usize)> {
+        let (mut slot, mut cell) = (0, 0);
+        for ((k, origin), tiles) in key.iter().zip(&self.origin).zip(&self.tile_dims) {
+            // Below the origin wraps to a huge offset, so one comparison bounds both sides.
+            let offset = k.wrapping_sub(*origin) as u64;
+            if offset >= (*tiles as u64) << TILE_SHIFT {
+                return None;
+            }
+            slot = slot * tiles + (offset >> TILE_SHIFT) as usize;
+            cell = (cell << TILE_SHIFT) | (offset as usize & (TILE_CELLS as usize - 1));
+        }
+        Some((slot, cell))
     }
 
-    /// True when no point lies in the blocks covering the square of half-width
+    /// True when no point lies in the tiles covering the square of half-width
     /// `search_radius_m` around `query` (so none lies within the radius).
     fn nothing_near(&self, query: &Point<D>) -> bool {
         let r = self.search_radius_m;
@@ -167,22 +222,22 @@ impl<const D: usize> DenseGrid<D> {
         let mut lo = self.key_of(&query.add_scalar(-r));
         let mut hi = self.key_of(&query.add_scalar(r));
         for i in 0..D {
-            let last = self.dims[i] as i64 - 1;
+            let last = self.tile_dims[i] as i64 * TILE_CELLS - 1;
             lo[i] = (lo[i] - self.origin[i]).max(0);
             hi[i] = (hi[i] - self.origin[i]).min(last);
             if lo[i] > hi[i] {
                 return true;
             }
-            (lo[i], hi[i]) = (lo[i] / BLOCK_CELLS, hi[i] / BLOCK_CELLS);
+            (lo[i], hi[i]) = (lo[i] / TILE_CELLS, hi[i] / TILE_CELLS);
         }
-        // Odometer over the block range.
-        let mut block = lo;
+        // Odometer over the tile range.
+        let mut tile = lo;
         loop {
-            let index = block
+            let slot = tile
                 .iter()
-                .zip(&self.block_dims)
-                .fold(0, |index, (b, n)| index * n + *b as usize);
-            if self.block_points[index] > 0 {
+                .zip(&self.tile_dims)
+                .fold(0, |index, (t, n)| index * n + *t as usize);
+            if self.slots[slot] != NONE && self.tile_points[self.slots[slot] as usize] > 0 {
                 return false;
             }
             let mut axis = D;
@@ -191,39 +246,48 @@ impl<const D: usize> DenseGrid<D> {
                     return true;
                 }
                 axis -= 1;
-                if block[axis] < hi[axis] {
-                    block[axis] += 1;
+                if tile[axis] < hi[axis] {
+                    tile[axis] += 1;
                     break;
                 }
-                block[axis] = lo[axis];
+                tile[axis] = lo[axis];
             }
         }
     }
 
-    /// Enlarges the bounds to hold `key` (plus a margin) and re-files every point.
+    /// Enlarges the slot box to hold `key` (plus a margin of tiles); tiles keep their cells.
     fn grow_to(&mut self, key: &[i64; D]) {
-        let empty = self.head.is_empty();
-        let mut lo = [0i64; D];
-        let mut hi = [0i64; D];
+        let empty = self.slots.is_empty();
+        let key_tile = key.map(|k| k.div_euclid(TILE_CELLS));
+        let old_lo = self.origin.map(|o| o / TILE_CELLS);
+        let (mut lo, mut hi) = ([0i64; D], [0i64; D]);
         for i in 0..D {
-            let (old_lo, old_hi) = (self.origin[i], self.origin[i] + self.dims[i] as i64);
-            lo[i] = if empty { key[i] } else { old_lo.min(key[i]) } - GROWTH_MARGIN_CELLS;
-            hi[i] = if empty {
-                key[i] + 1
-            } else {
-                old_hi.max(key[i] + 1)
-            } + GROWTH_MARGIN_CELLS;
+            let old_hi = old_lo[i] + self.tile_dims[i] as i64;
+            let (l, h) = match empty {
+                true => (key_tile[i], key_tile[i] + 1),
+                false => (old_lo[i].min(key_tile[i]), old_hi.max(key_tile[i] + 1)),
+            };
+            (lo[i], hi[i]) = (l - GROWTH_MARGIN_TILES, h + GROWTH_MARGIN_TILES);
         }
-        self.origin = lo;
-        self.dims = std::array::from_fn(|i| (hi[i] - lo[i]) as usize);
-        self.head = vec![NONE; self.dims.iter().product()];
-        self.block_dims = self.dims.map(|n| n.div_ceil(BLOCK_CELLS as usize));
-        self.block_points = vec![0; self.block_dims.iter().product()];
-        let points = std::mem::take(&mut self.points);
-        self.next.clear();
-        for p in &points {
-            self.insert(p);
+        let dims: [usize; D] = std::array::from_fn(|i| (hi[i] - lo[i]) as usize);
+        let mut slots = vec![NONE; dims.iter().product()];
+        for (old_slot, &tile) in self.slots.iter().enumerate() {
+            if tile == NONE {
+                continue;
+            }
+            // The old slot's tile coordinates, last axis fastest, re-indexed in the new box.
+            let (mut rest, mut new_slot, mut stride) = (old_slot, 0, 1);
+            for i in (0..D).rev() {
+                let t = (rest % self.tile_dims[i]) as i64 + old_lo[i];
+                rest /= self.tile_dims[i];
+                new_slot += (t - lo[i]) as usize * stride;
+                stride *= dims[i];
+            }
+            slots[new_slot] = tile;
         }
+        self.origin = lo.map(|t| t * TILE_CELLS);
+        self.tile_dims = dims;
+        self.slots = slots;
     }
 
     /// The nearest point, its squared distance and a lower bound on the squared distance of
@@ -254,10 +318,13 @@ impl<const D: usize> DenseGrid<D> {
             }
             for_each_ring_cell::<D>(ring, |offset| {
                 let key: [i64; D] = std::array::from_fn(|i| center[i] + offset[i]);
-                if !self.contains_key(&key) {
+                let Some((slot, cell)) = self.locate(&key) else {
                     return;
-                }
-                let mut i = self.head[self.cell_index(&key)];
+                };
+                let mut i = match self.slots[slot] {
+                    NONE => return,
+                    tile => self.heads[tile as usize * cells_per_tile::<D>() + cell],
+                };
                 while i != NONE {
                     let d2 = (self.points[i as usize] - query).norm_squared();
                     if d2 < best_d2 {
@@ -417,17 +484,51 @@ mod tests {
     #[test]
     fn extents_beyond_the_cell_bound_are_refused() {
         let mut grid = DenseGrid::<2>::new(0.5, 1.0);
-        // 10 m at 0.5 m = 20 cells, plus the margin on both sides and one: 149 per axis.
-        let (lo, hi) = ([0.0, 0.0], [10.0, 10.0]);
-        assert_eq!(grid.check_extent(&lo, &hi), Ok(()));
-        grid.set_max_cells(149 * 149);
-        assert_eq!(grid.check_extent(&lo, &hi), Ok(()));
-        grid.set_max_cells(149 * 149 - 1);
-        let e = grid.check_extent(&lo, &hi).unwrap_err();
+        // 16 m at 0.5 m = 4 tiles of 8 cells, plus 8 margin tiles on both sides and two for
+        // the alignment: 22 slots per axis; one new point may need one 64-cell tile.
+        let (lo, hi) = ([0.0, 0.0], [16.0, 16.0]);
+        let needed = 22 * 22 + 64;
+        assert_eq!(grid.check_extent(&lo, &hi, 1), Ok(()));
+        grid.set_max_cells(needed);
+        assert_eq!(grid.check_extent(&lo, &hi, 1), Ok(()));
+        grid.set_max_cells(needed - 1);
+        let e = grid.check_extent(&lo, &hi, 1).unwrap_err();
         assert_eq!(
             (e.cells, e.cell_m, e.max_cells),
-            (149.0 * 149.0, 0.5, 149 * 149 - 1)
+            (needed as f64, 0.5, needed - 1)
         );
+        // Tiles allocated count too.
+        grid.set_max_cells(needed);
+        grid.insert(&Vector2::new(1.0, 1.0));
+        assert_eq!(grid.allocated_cells(), 64);
+        assert!(grid.check_extent(&lo, &hi, 1).is_err());
+        assert!(grid.check_extent(&lo, &hi, 0).is_ok());
+    }
+
+    /// Two clusters 500 m apart allocate a tile each, not the 10^8 cells between them; the
+    /// slot box over them costs one slot per 64 cells, and both answer queries.
+    #[test]
+    fn far_apart_points_allocate_only_their_tiles() {
+        let mut grid = DenseGrid::<2>::new(0.05, 0.5);
+        let (a, b) = (Vector2::new(0.01, 0.01), Vector2::new(500.01, 300.01));
+        grid.extend(&[a, a.add_scalar(0.1), b, b.add_scalar(0.1)]);
+        assert_eq!(grid.allocated_cells(), 2 * 64);
+        // 10000 × 6000 cells in the box, 1250 × 750 tiles plus the margins.
+        let box_cells = 10_000.0 * 6_000.0;
+        assert!(
+            (grid.slots.len() as f64) < box_cells / 50.0,
+            "{}",
+            grid.slots.len()
+        );
+        assert_eq!(grid.nearest(&b.add_scalar(0.02)).unwrap().0, &b);
+        assert_eq!(grid.nearest(&a.add_scalar(-0.02)).unwrap().0, &a);
+        assert!(grid.nearest(&Vector2::new(250.0, 150.0)).is_none());
+        // A refill after a clear allocates only the tiles of what is re-inserted.
+        grid.clear();
+        grid.insert(&b);
+        assert_eq!(grid.allocated_cells(), 64);
+        assert_eq!(grid.nearest(&b).unwrap().0, &b);
+        assert!(grid.nearest(&a).is_none());
     }
 
     #[test]

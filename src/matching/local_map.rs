@@ -322,10 +322,11 @@ impl<const D: usize> LocalMapIndex<D> for DenseGridIndex<D> {
         Cow::Borrowed(self.grid.points())
     }
 
-    /// The grid is dense over the bounding box of the map points, so a corrupt range or pose
+    /// The grid's slots span the bounding box of the map points, so a corrupt range or pose
     /// would make it allocate without bound: the disc any point of the scan can reach (ICP may
     /// turn the scan about the prediction and move it by `max_correction_m`) is reserved
-    /// before the scan is registered, and refused beyond the grid's cell bound.
+    /// before the scan is registered, and refused when its slots, the tiles allocated and a
+    /// new tile per point of the scan would exceed the grid's cell bound.
     fn reserve_for_scan(
         &mut self,
         scan_sensor: &[Point<D>],
@@ -342,7 +343,7 @@ impl<const D: usize> LocalMapIndex<D> for DenseGridIndex<D> {
             hi[i] = hi[i].max(c + reach_m);
         }
         self.reserved = Some((lo, hi));
-        self.grid.check_extent(&lo, &hi)
+        self.grid.check_extent(&lo, &hi, scan_sensor.len())
     }
 }
 

@@ -56,9 +56,10 @@ pub struct PredictionConfig {
     /// `calibration_min_forward_information`. Off by default, measured with
     /// scripts/bench_logs.sh over the whole table: on, it cuts the error of the
     /// corrupted-odometry logs (their odometry is 2 % short; acapulco 0.28-0.37 → 0.10-0.15 m,
-    /// orebro-s1 0.78 → 0.10 m, seattle ≤ 0.08 m) but breaks MIT CSAIL (0.44 → 3.3 m: along a
-    /// 40 m corridor ICP only repeats the prediction) and worsens ACES (0.093 → 0.131 m) and
-    /// edmonton-s1 (0.52 → 0.73 m).
+    /// orebro-s1 0.78 → 0.10 m, seattle ≤ 0.08 m) but worsens MIT CSAIL (0.44 → 0.70 m;
+    /// 0.43-0.76 m under small perturbations of other parameters against 0.30-0.47 m without
+    /// it, although MIT's odometry is 2 % short too), ACES (0.093 → 0.115 m) and edmonton-s1
+    /// (0.52 → 0.73 m). (Before the correlative rescue of would-be fallbacks MIT went to 3.3 m.)
     pub calibrate_forward_scale: bool,
     /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
     /// follows slow changes (load, floor, tyre wear).

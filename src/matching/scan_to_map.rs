@@ -4,7 +4,7 @@
 
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
-use crate::matching::correlative::{self, LikelihoodField, Pose2};
+use crate::matching::correlative::{self, pose2_of, yaw_rotation};
 use crate::matching::grid::GridTooLarge;
 use crate::matching::icp::{
     IcpParams, IcpResult, NearestNeighbours, TranslationPrior, align_with_prior,
@@ -257,13 +257,14 @@ impl<const D: usize> ScanToMap<D> {
     }
 
     /// True when the prediction moved at least the correlative trigger since the last
-    /// registered scan.
+    /// registered scan (a trigger of 0 is off).
     fn moved_far(&self, predicted: &Rigid<D>) -> bool {
         let c = &self.params.correlative;
         self.last_registered.as_ref().is_some_and(|last| {
             let moved = last.between(predicted);
-            moved.translation.norm() >= c.trigger_translation_m
-                || moved.rotation_angle() >= c.trigger_rotation_rad
+            (c.trigger_translation_m > 0.0 && moved.translation.norm() >= c.trigger_translation_m)
+                || (c.trigger_rotation_rad > 0.0
+                    && moved.rotation_angle() >= c.trigger_rotation_rad)
         })
     }
 
@@ -282,11 +283,10 @@ impl<const D: usize> ScanToMap<D> {
         current_plausible: bool,
     ) -> Option<IcpResult<D>> {
         let c = &self.params.correlative;
-        let points: Vec<[f64; 2]> = source.iter().map(|p| [p[0], p[1]]).collect();
-        let centre = pose2_of(predicted);
-        let field = self.likelihood_field(&points, &centre);
-        let found = correlative::search(&field, &points, &centre, c)?;
-        let seed = rigid_of(&found.pose);
+        let points = correlative::planar_points(source);
+        let map = self.local_map.field_points();
+        let (field, seed) = correlative::search_around(&map, &points, predicted, c);
+        let seed = seed?;
         let prior = TranslationPrior {
             position: seed.translation,
             weight: self.params.registration.translation_prior_weight,
@@ -301,13 +301,6 @@ impl<const D: usize> ScanToMap<D> {
         let gain = score(&candidate) - score(current);
         (score(&candidate) >= c.min_score && (!current_plausible || gain > c.min_score_gain))
             .then_some(candidate)
-    }
-
-    /// The likelihood field of the local map around `centre` for a search of `points`.
-    fn likelihood_field(&self, points: &[[f64; 2]], centre: &Pose2) -> LikelihoodField {
-        let c = &self.params.correlative;
-        let map = self.local_map.field_points();
-        correlative::field_for_search(map.iter().map(|p| [p[0], p[1]]), points, centre, c)
     }
 
     /// ICP again from seeds turned by ±k·`retry.yaw_step_rad`; the fit with the most inliers.
@@ -453,37 +446,10 @@ fn corrects_within<const D: usize>(
     correction.translation.norm() <= allowed_m && correction.rotation_angle() <= allowed_rad
 }
 
-/// The planar part of a pose (x, y and the yaw in the plane of the first two axes).
-fn pose2_of<const D: usize>(t: &Rigid<D>) -> Pose2 {
-    Pose2 {
-        x: t.translation[0],
-        y: t.translation[1],
-        yaw: t.rotation[(1, 0)].atan2(t.rotation[(0, 0)]),
-    }
-}
-
-/// A planar pose as a transform (only meaningful for D = 2).
-fn rigid_of<const D: usize>(p: &Pose2) -> Rigid<D> {
-    let mut t = yaw_rotation::<D>(p.yaw);
-    t.translation[0] = p.x;
-    t.translation[1] = p.y;
-    t
-}
-
-/// A rotation by `yaw` (rad) in the plane of the first two axes (about z in 3D).
-fn yaw_rotation<const D: usize>(yaw: f64) -> Rigid<D> {
-    let mut t = Rigid::<D>::identity();
-    let (s, c) = yaw.sin_cos();
-    t.rotation[(0, 0)] = c;
-    t.rotation[(0, 1)] = -s;
-    t.rotation[(1, 0)] = s;
-    t.rotation[(1, 1)] = c;
-    t
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::matching::correlative::{Pose2, rigid_of};
 
     /// A 6 m × 4 m room with a box in it, as points every 2 cm (world frame).
     fn room() -> Vec<Point<2>> {
@@ -507,10 +473,11 @@ mod tests {
         pts
     }
 
-    /// The defaults with the correlative search on.
+    /// The defaults with the correlative search also triggered by poor fits (under 60 %
+    /// inliers), not only by implausible ones.
     fn with_search() -> ScanToMapParams {
         let mut params = ScanToMapParams::default();
-        params.correlative.enabled = true;
+        params.correlative.trigger_inlier_fraction = 0.6;
         params
     }
 
@@ -543,6 +510,23 @@ mod tests {
         let r = second_scan(with_search(), &truth, &predicted);
         let error = truth.between(&r.pose);
         assert!(!r.fallback, "{r:?}");
+        assert!(error.translation.norm() < 0.02, "{error:?}");
+        assert!(error.rotation_angle() < 0.01, "{error:?}");
+    }
+
+    #[test]
+    fn by_default_the_search_rescues_a_fit_that_would_fall_back() {
+        // A metre and 17° off: the fit from the prediction is implausible, so without the
+        // search the scan falls back to the prediction.
+        let truth = pose(3.4, 2.3, 0.1);
+        let predicted = truth.compose(&pose(-0.7, 0.6, -0.3));
+        let params = ScanToMapParams::default();
+        let mut off = params;
+        off.correlative.enabled = false;
+        assert!(second_scan(off, &truth, &predicted).fallback);
+        let r = second_scan(params, &truth, &predicted);
+        assert!(r.searched && r.seeded_by_search && !r.fallback, "{r:?}");
+        let error = truth.between(&r.pose);
         assert!(error.translation.norm() < 0.02, "{error:?}");
         assert!(error.rotation_angle() < 0.01, "{error:?}");
     }

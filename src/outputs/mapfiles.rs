@@ -144,17 +144,6 @@ fn check_grid(path: &Path, grid: &OccupancyGrid) -> Result<()> {
     if grid.width == 0 || grid.height == 0 {
         return Err(Error::file(path, "cannot write an empty map (0 cells)"));
     }
-    if grid.log_odds.len() != grid.width * grid.height {
-        return Err(Error::file(
-            path,
-            format!(
-                "map has {} cells for {}x{}",
-                grid.log_odds.len(),
-                grid.width,
-                grid.height
-            ),
-        ));
-    }
     if !(grid.resolution_m.is_finite() && grid.resolution_m > 0.0) {
         return Err(Error::file(
             path,
@@ -371,15 +360,13 @@ mod tests {
 
     #[test]
     fn written_pgm_reads_back_as_its_cells() {
-        let mut grid = OccupancyGrid {
-            resolution_m: 0.05,
-            origin_m: [0.0, 0.0],
-            width: 3,
-            height: 2,
-            log_odds: vec![4.0, -4.0, 0.0, -4.0, 4.0, 4.0],
-            hits: Vec::new(),
-            unknown_band: 0.05,
-        };
+        let mut grid = OccupancyGrid::from_log_odds(
+            0.05,
+            [0.0, 0.0],
+            [3, 2],
+            &[4.0, -4.0, 0.0, -4.0, 4.0, 4.0],
+            0.05,
+        );
         let dir = tempfile::tempdir().unwrap();
         let (pgm, yaml) = (dir.path().join("m.pgm"), dir.path().join("m.yaml"));
         write_map_server(&pgm, &yaml, &grid).unwrap();
@@ -390,7 +377,7 @@ mod tests {
             .map(|(c, r)| grid.state(c, r))
             .collect();
         assert_eq!(cells, expected);
-        grid.log_odds[0] = 0.3;
+        grid.set_log_odds(0, 0, 0.3);
         write_map_server(&pgm, &yaml, &grid).unwrap();
         // Between the band and map_saver's thresholds: unknown in the PGM.
         assert_eq!(read_occupancy_pgm(&pgm).unwrap().2[0], CellState::Unknown);

@@ -187,15 +187,13 @@ pub fn read_groundtruth_occupancy(groundtruth_dir: &Path) -> Result<OccupancyGri
             _ => 0.0,
         };
     }
-    Ok(OccupancyGrid {
-        resolution_m: g.resolution_m,
-        origin_m: g.origin_m,
-        width: g.width,
-        height: g.height,
-        log_odds,
-        hits: Vec::new(),
-        unknown_band: 1.0,
-    })
+    Ok(OccupancyGrid::from_log_odds(
+        g.resolution_m,
+        g.origin_m,
+        [g.width, g.height],
+        &log_odds,
+        1.0,
+    ))
 }
 
 /// Texture colour error (mean absolute RGB error, 0–255) of a produced texture PNG on

@@ -1,0 +1,137 @@
+//! Wide candidates (2D): two views of a place that the estimate has drifted metres apart, or
+//! turned by tens of degrees, lie outside ICP's basin from the prior. A correlative search
+//! (branch and bound over the older place's likelihood field, [`crate::matching::correlative`])
+//! over the candidate's whole search radius and `wide_window_rad` finds the seed; ICP and the
+//! usual gate then decide, and the pairwise consistency check guards against the aliasing a
+//! wide window invites.
+
+use super::candidates::Candidate;
+use super::config::VerificationConfig;
+use crate::geometry::{Point, Rigid};
+use crate::matching::correlative::{self, CorrelativeParams};
+
+/// Scan points beyond this range (m) from the newer place are not scored: they bound the
+/// field, and far points of a submap carry its drift.
+const MAX_RANGE_M: f64 = 15.0;
+
+/// The search's parameters for `candidate`: its radius in translation, the configured
+/// rotation window and cell, no preference for the prior (the prior is what drifted).
+fn search_params(candidate: &Candidate, verification: &VerificationConfig) -> CorrelativeParams {
+    CorrelativeParams {
+        window_m: candidate.radius_m,
+        window_rad: verification.wide_window_rad,
+        angular_step_rad: 0.02,
+        cell_m: verification.wide_cell_m,
+        coarse_cells: 4,
+        sigma_m: verification.wide_cell_m,
+        max_range_m: MAX_RANGE_M,
+        prior_penalty: 0.0,
+        ..CorrelativeParams::default()
+    }
+}
+
+/// The seed `T_older_newer` for ICP: the best pose of `source` (newer place, its frame) on the
+/// field of `target` (older place, its frame) within the candidate's window around `prior`.
+/// None in 3D or without points in range.
+pub fn wide_seed<const D: usize>(
+    source: &[Point<D>],
+    target: &[Point<D>],
+    prior: &Rigid<D>,
+    candidate: &Candidate,
+    verification: &VerificationConfig,
+) -> Option<Rigid<D>> {
+    if D != 2 {
+        return None;
+    }
+    let params = search_params(candidate, verification);
+    let source_points = correlative::planar_points(source);
+    correlative::search_around(target, &source_points, prior, &params).1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Rigid2;
+    use crate::loop_closing::CandidateKind;
+    use crate::loop_closing::config::GateConfig;
+    use crate::loop_closing::verify;
+    use crate::matching::KdTarget;
+    use nalgebra::Vector2;
+
+    /// An L-shaped room with a pillar and an alcove, every 2 cm: no symmetry, so one pose fits.
+    fn room() -> Vec<Point<2>> {
+        let mut points = Vec::new();
+        let mut wall = |a: [f64; 2], b: [f64; 2]| {
+            let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
+            for i in 0..=n {
+                let t = i as f64 / n as f64;
+                points.push(Vector2::new(
+                    a[0] + t * (b[0] - a[0]),
+                    a[1] + t * (b[1] - a[1]),
+                ));
+            }
+        };
+        wall([-4.0, -3.0], [6.0, -3.0]);
+        wall([6.0, -3.0], [6.0, 1.0]);
+        wall([6.0, 1.0], [2.0, 1.0]);
+        wall([2.0, 1.0], [2.0, 5.0]);
+        wall([2.0, 5.0], [-4.0, 5.0]);
+        wall([-4.0, 5.0], [-4.0, -3.0]);
+        wall([-1.0, 0.0], [-0.5, 0.0]);
+        wall([-0.5, 0.0], [-0.5, 0.6]);
+        wall([-4.0, 2.0], [-3.2, 2.0]);
+        points
+    }
+
+    #[test]
+    fn a_place_drifted_three_metres_and_twenty_degrees_is_found_and_verified() {
+        // Truth: the newer view is the older one (identity). The drifted estimate puts it
+        // 2.4 m and 1.8 m off and turned by 0.35 rad: ICP from there fails the gate.
+        let target_points = room();
+        let t_true = Rigid2::identity();
+        let source: Vec<Point<2>> = room();
+        let prior = Rigid2::from_xy_yaw(2.4, -1.8, 0.35);
+        let candidate = Candidate {
+            older: 0,
+            newer: 100,
+            distance_m: 3.0,
+            radius_m: 3.5,
+            kind: CandidateKind::Proximity,
+        };
+        let verification = VerificationConfig::default();
+        let gate = GateConfig::default();
+        let target = KdTarget::new(target_points.clone());
+        let from_prior = verify(&source, &target, &prior, &verification, &gate);
+        assert!(!from_prior.accepted, "{from_prior:?}");
+        let seed = wide_seed(&source, &target_points, &prior, &candidate, &verification)
+            .expect("points in range");
+        let off = t_true.between(&seed);
+        assert!(off.translation.norm() <= 0.15, "{seed:?}");
+        assert!(off.rotation_angle() <= 0.03, "{seed:?}");
+        let refined = verify(&source, &target, &seed, &verification, &gate);
+        assert!(refined.accepted, "{refined:?}");
+        let error = t_true.between(&refined.t_older_newer);
+        assert!(error.translation.norm() < 0.01, "{error:?}");
+        assert!(error.rotation_angle() < 0.005, "{error:?}");
+    }
+
+    #[test]
+    fn three_dimensional_places_get_no_seed() {
+        let p = [crate::geometry::Point::<3>::zeros(); 20];
+        let candidate = Candidate {
+            older: 0,
+            newer: 1,
+            distance_m: 3.0,
+            radius_m: 3.5,
+            kind: CandidateKind::Proximity,
+        };
+        let seed = wide_seed(
+            &p,
+            &p,
+            &Rigid::<3>::identity(),
+            &candidate,
+            &VerificationConfig::default(),
+        );
+        assert!(seed.is_none());
+    }
+}
