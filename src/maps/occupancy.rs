@@ -255,7 +255,9 @@ impl OccupancyGrid {
                 max_cells,
             });
         }
-        if self.width > 0 && growth.shift_cells == [0.0; 2] && growth.size_cells == self.size() {
+        let origin_cell = self.origin_cell.map(|c| c as f64);
+        if self.width > 0 && growth.origin_cells == origin_cell && growth.size_cells == self.size()
+        {
             return Ok(());
         }
         // Within the bound: every count below is a small whole number.
@@ -328,7 +330,6 @@ impl OccupancyGrid {
                 origin_m: first.map(|c| c * res),
                 origin_cells: first,
                 size_cells: [0, 1].map(|a| last[a] - first[a] + 1.0),
-                shift_cells: [0.0; 2],
             };
         }
         let size = self.size();
@@ -336,7 +337,6 @@ impl OccupancyGrid {
             origin_m: self.origin_m,
             origin_cells: self.origin_cell.map(|c| c as f64),
             size_cells: size,
-            shift_cells: [0.0; 2],
         };
         for a in 0..2 {
             let first = ((min[a] - self.origin_m[a]) / res).floor();
@@ -354,7 +354,6 @@ impl OccupancyGrid {
             growth.origin_m[a] = self.origin_m[a] - below * res;
             growth.origin_cells[a] -= below;
             growth.size_cells[a] = size[a] + below + above;
-            growth.shift_cells[a] = below;
         }
         growth
     }
@@ -575,8 +574,6 @@ struct Growth {
     size_cells: [f64; 2],
     /// Lattice coordinates of its cell (0, 0).
     origin_cells: [f64; 2],
-    /// Where the old cell (0, 0) lands in it (cells).
-    shift_cells: [f64; 2],
 }
 
 /// A grid growth refused by `mapping.max_map_cells`.

@@ -15,8 +15,8 @@ use crate::matching::voxel::voxel_key;
 /// No point / end of a cell's list / no tile in a slot.
 const NONE: u32 = u32::MAX;
 
-/// Cells per axis of a tile. A tile is also the unit of the point counts that let a query far
-/// from every point return at once: a scan's points on new ground would otherwise visit every
+/// Cells per axis of a tile. A tile is also the unit of the test that lets a query far from
+/// every point return at once (a tile is allocated only by a point falling in it): a scan's points on new ground would otherwise visit every
 /// cell within the search radius (441 at 0.5 m over 5 cm cells), most of a scan's search time.
 const TILE_CELLS: i64 = 1 << TILE_SHIFT;
 
@@ -50,8 +50,6 @@ pub struct DenseGrid<const D: usize> {
     /// `TILE_CELLS`^D cells per allocated tile, row-major within the tile: the first point of
     /// each cell (index into `points`), then `next` links within the cell.
     heads: Vec<u32>,
-    /// Points per allocated tile.
-    tile_points: Vec<u32>,
     next: Vec<u32>,
     points: Vec<Point<D>>,
     /// Queries ignore points farther than this (m).
@@ -73,7 +71,6 @@ impl<const D: usize> DenseGrid<D> {
             tile_dims: [0; D],
             slots: Vec::new(),
             heads: Vec::new(),
-            tile_points: Vec::new(),
             next: Vec::new(),
             points: Vec::new(),
             search_radius_m,
@@ -104,7 +101,7 @@ impl<const D: usize> DenseGrid<D> {
                 + 2.0
         };
         let slots: f64 = (0..D).map(tiles_along).product();
-        let tiles = (self.tile_points.len() + new_points) as f64;
+        let tiles = (self.allocated_tiles() + new_points) as f64;
         let cells = slots + tiles * cells_per_tile::<D>() as f64;
         if cells <= self.max_cells as f64 {
             return Ok(());
@@ -118,7 +115,12 @@ impl<const D: usize> DenseGrid<D> {
 
     /// Cells of the tiles allocated now (what the points cost beyond the slots).
     pub fn allocated_cells(&self) -> usize {
-        self.tile_points.len() * cells_per_tile::<D>()
+        self.heads.len()
+    }
+
+    /// Tiles allocated now (each holds at least one point).
+    fn allocated_tiles(&self) -> usize {
+        self.heads.len() / cells_per_tile::<D>()
     }
 
     pub fn len(&self) -> usize {
@@ -139,17 +141,19 @@ impl<const D: usize> DenseGrid<D> {
     pub fn clear(&mut self) {
         self.slots.fill(NONE);
         self.heads.clear();
-        self.tile_points.clear();
         self.next.clear();
         self.points.clear();
     }
 
     pub fn insert(&mut self, p: &Point<D>) {
         let key = self.key_of(p);
-        if !self.contains_key(&key) {
-            self.grow_to(&key);
-        }
-        let (slot, cell) = self.slot_and_cell(&key);
+        let (slot, cell) = match self.locate(&key) {
+            Some(found) => found,
+            None => {
+                self.grow_to(&key);
+                self.locate(&key).expect("a key inside the grown box")
+            }
+        };
         let tile = match self.slots[slot] {
             NONE => self.allocate_tile(slot),
             tile => tile as usize,
@@ -159,7 +163,6 @@ impl<const D: usize> DenseGrid<D> {
         self.points.push(*p);
         self.next.push(*head);
         *head = index;
-        self.tile_points[tile] += 1;
     }
 
     pub fn extend(&mut self, points: &[Point<D>]) {
@@ -170,9 +173,8 @@ impl<const D: usize> DenseGrid<D> {
 
     /// An empty tile for `slot`; returns its index.
     fn allocate_tile(&mut self, slot: usize) -> usize {
-        let tile = self.tile_points.len();
+        let tile = self.allocated_tiles();
         self.slots[slot] = u32::try_from(tile).expect("fewer than 4 billion tiles");
-        self.tile_points.push(0);
         self.heads
             .resize(self.heads.len() + cells_per_tile::<D>(), NONE);
         tile
@@ -184,21 +186,9 @@ impl<const D: usize> DenseGrid<D> {
         voxel_key(p, self.cell_m)
     }
 
-    fn contains_key(&self, key: &[i64; D]) -> bool {
-        (0..D).all(|i| {
-            key[i] >= self.origin[i]
-                && key[i] < self.origin[i] + self.tile_dims[i] as i64 * TILE_CELLS
-        })
-    }
-
-    /// The slot (row-major over the box) of the tile holding a key inside the box, and the
-    /// key's cell (row-major) within that tile.
-    fn slot_and_cell(&self, key: &[i64; D]) -> (usize, usize) {
-        self.locate(key).expect("a key inside the box")
-    }
-
-    /// [`DenseGrid::slot_and_cell`] of a key, `None` outside the box: one pass of shifts, as
-    /// the search runs it for every cell it visits.
+    /// The slot (row-major over the box) of the tile holding a key, and the key's cell
+    /// (row-major) within that tile; `None` outside the box. One pass of shifts, as the search
+    /// runs it for every cell it visits.
     #[inline]
     fn locate(&self, key: &[i64; D]) -> Option<(usize, usize)> {
         let (mut slot, mut cell) = (0, 0);
@@ -237,7 +227,7 @@ impl<const D: usize> DenseGrid<D> {
                 .iter()
                 .zip(&self.tile_dims)
                 .fold(0, |index, (t, n)| index * n + *t as usize);
-            if self.slots[slot] != NONE && self.tile_points[self.slots[slot] as usize] > 0 {
+            if self.slots[slot] != NONE {
                 return false;
             }
             let mut axis = D;
