@@ -236,7 +236,7 @@ const CHUNK: u64 = 1 << 20;
 const CHUNK: u64 = 16 << 10;
 
 /// Decompresses on a second thread while this one parses (decompression dominates: ~0.4 s
-/// for Intel's 16 MB), handing over 1 MiB chunks cut at line ends. The first chunk is
+/// for Intel's 16 MB), handing over [`CHUNK`]s (1 MiB) cut at line ends. The first chunk is
 /// decompressed on this thread: a log shorter than one chunk needs no second thread. More than
 /// `limit` decompressed bytes are refused (the decoder is never asked for more).
 fn parse_streaming(
