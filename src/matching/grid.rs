@@ -23,6 +23,11 @@ const TILE_CELLS: i64 = 1 << TILE_SHIFT;
 /// log2 of `TILE_CELLS`: the per-cell lookups of the search are shifts and masks.
 const TILE_SHIFT: u32 = 3;
 
+/// Occupancy bits of a tile fit one `u64` when its cells do (D ≤ 2): the search then tests a
+/// ring's cells within a tile with one AND instead of visiting them one by one (most cells a
+/// search visits are empty: acapulco-s1's queries visited 114 cells for 3 points on average).
+const MASK_BITS: usize = u64::BITS as usize;
+
 /// Tiles added on every side of the slot box whenever a point falls outside it (64 cells), so
 /// growth is rare.
 const GROWTH_MARGIN_TILES: i64 = 8;
@@ -51,6 +56,12 @@ pub struct DenseGrid<const D: usize> {
     /// each cell (index into `points`), then `next` links within the cell.
     heads: Vec<u32>,
     next: Vec<u32>,
+    /// Per allocated tile, the bits of its cells holding a point (bit = cell index); kept only
+    /// when [`DenseGrid::masked`].
+    occupied: Vec<u64>,
+    /// `range_masks[(axis * TILE_CELLS + lo) * TILE_CELLS + hi]`: the bits of the cells of a
+    /// tile whose coordinate along `axis` lies in `lo..=hi` (empty unless masked).
+    range_masks: Vec<u64>,
     points: Vec<Point<D>>,
     /// Queries ignore points farther than this (m).
     pub search_radius_m: f64,
@@ -59,12 +70,42 @@ pub struct DenseGrid<const D: usize> {
 }
 
 /// Cells of one tile.
-fn cells_per_tile<const D: usize>() -> usize {
+const fn cells_per_tile<const D: usize>() -> usize {
     (TILE_CELLS as usize).pow(D as u32)
+}
+
+/// The bits of a tile's cells whose coordinate along `axis` lies in `lo..=hi` (cells
+/// row-major within the tile, so the last axis is the fastest).
+fn range_mask<const D: usize>(axis: usize, lo: i64, hi: i64) -> u64 {
+    let stride = 1usize << (TILE_SHIFT as usize * (D - 1 - axis));
+    let period = stride << TILE_SHIFT;
+    let len = (hi - lo + 1) as usize * stride;
+    let run = if len >= MASK_BITS {
+        u64::MAX
+    } else {
+        (1u64 << len) - 1
+    } << (lo as usize * stride);
+    (0..cells_per_tile::<D>())
+        .step_by(period)
+        .fold(0, |mask, shift| mask | run << shift)
 }
 
 impl<const D: usize> DenseGrid<D> {
     pub fn new(cell_m: f64, search_radius_m: f64) -> Self {
+        let mut range_masks = Vec::new();
+        if Self::masked() {
+            for axis in 0..D {
+                for lo in 0..TILE_CELLS {
+                    for hi in 0..TILE_CELLS {
+                        range_masks.push(if lo <= hi {
+                            range_mask::<D>(axis, lo, hi)
+                        } else {
+                            0
+                        });
+                    }
+                }
+            }
+        }
         Self {
             cell_m,
             origin: [0; D],
@@ -72,10 +113,17 @@ impl<const D: usize> DenseGrid<D> {
             slots: Vec::new(),
             heads: Vec::new(),
             next: Vec::new(),
+            occupied: Vec::new(),
+            range_masks,
             points: Vec::new(),
             search_radius_m,
             max_cells: usize::MAX,
         }
+    }
+
+    /// True when a tile's occupancy fits one mask (D ≤ 2).
+    const fn masked() -> bool {
+        cells_per_tile::<D>() <= MASK_BITS
     }
 
     /// Bounds the grid to `max_cells` cells (see [`DenseGrid::check_extent`]).
@@ -142,6 +190,7 @@ impl<const D: usize> DenseGrid<D> {
         self.slots.fill(NONE);
         self.heads.clear();
         self.next.clear();
+        self.occupied.clear();
         self.points.clear();
     }
 
@@ -163,6 +212,9 @@ impl<const D: usize> DenseGrid<D> {
         self.points.push(*p);
         self.next.push(*head);
         *head = index;
+        if Self::masked() {
+            self.occupied[tile] |= 1 << cell;
+        }
     }
 
     pub fn extend(&mut self, points: &[Point<D>]) {
@@ -177,6 +229,9 @@ impl<const D: usize> DenseGrid<D> {
         self.slots[slot] = u32::try_from(tile).expect("fewer than 4 billion tiles");
         self.heads
             .resize(self.heads.len() + cells_per_tile::<D>(), NONE);
+        if Self::masked() {
+            self.occupied.push(0);
+        }
         tile
     }
 
@@ -306,15 +361,8 @@ impl<const D: usize> DenseGrid<D> {
                 second_d2 = second_d2.min(bound2);
                 break;
             }
-            for_each_ring_cell::<D>(ring, |offset| {
-                let key: [i64; D] = std::array::from_fn(|i| center[i] + offset[i]);
-                let Some((slot, cell)) = self.locate(&key) else {
-                    return;
-                };
-                let mut i = match self.slots[slot] {
-                    NONE => return,
-                    tile => self.heads[tile as usize * cells_per_tile::<D>() + cell],
-                };
+            self.for_each_ring_head(&center, ring, |head| {
+                let mut i = head;
                 while i != NONE {
                     let d2 = (self.points[i as usize] - query).norm_squared();
                     if d2 < best_d2 {
@@ -329,6 +377,85 @@ impl<const D: usize> DenseGrid<D> {
         }
         (best != NONE && best_d2 <= radius2)
             .then(|| (&self.points[best as usize], best_d2, second_d2))
+    }
+
+    /// Calls `f` with the list head of every non-empty cell at Chebyshev distance `ring` from
+    /// the cell `center` (in no particular order: the search settles a ring as a whole).
+    #[inline]
+    fn for_each_ring_head(&self, center: &[i64; D], ring: i64, mut f: impl FnMut(u32)) {
+        if Self::masked() {
+            return self.for_each_ring_head_masked(center, ring, f);
+        }
+        for_each_ring_cell::<D>(ring, |offset| {
+            let key: [i64; D] = std::array::from_fn(|i| center[i] + offset[i]);
+            if let Some((slot, cell)) = self.locate(&key)
+                && self.slots[slot] != NONE
+            {
+                f(self.heads[self.slots[slot] as usize * cells_per_tile::<D>() + cell]);
+            }
+        });
+    }
+
+    /// [`DenseGrid::for_each_ring_head`] tile by tile: the ring's cells in a tile are the
+    /// tile's cells in the ring's outer block and not in its inner one, as masks; ANDed with
+    /// the tile's occupancy they leave only the cells holding points.
+    fn for_each_ring_head_masked(&self, center: &[i64; D], ring: i64, mut f: impl FnMut(u32)) {
+        // Cell coordinates within the slot box; the outer block clipped to it.
+        let (mut lo, mut hi) = ([0i64; D], [0i64; D]);
+        let mut inner = [(0i64, 0i64); D];
+        for i in 0..D {
+            let c = center[i] - self.origin[i];
+            let last = self.tile_dims[i] as i64 * TILE_CELLS - 1;
+            (lo[i], hi[i]) = ((c - ring).max(0), (c + ring).min(last));
+            if lo[i] > hi[i] {
+                return;
+            }
+            inner[i] = (c - ring + 1, c + ring - 1);
+        }
+        let (tile_lo, tile_hi) = (lo.map(|v| v >> TILE_SHIFT), hi.map(|v| v >> TILE_SHIFT));
+        let mask_of = |axis: usize, a: i64, b: i64| {
+            self.range_masks[((axis as i64 * TILE_CELLS + a) * TILE_CELLS + b) as usize]
+        };
+        // Odometer over the tiles the outer block touches.
+        let mut t = tile_lo;
+        loop {
+            let slot = t
+                .iter()
+                .zip(&self.tile_dims)
+                .fold(0, |index, (t, n)| index * n + *t as usize);
+            let tile = self.slots[slot];
+            if tile != NONE {
+                let (mut outer_mask, mut inner_mask) = (u64::MAX, u64::MAX);
+                for i in 0..D {
+                    let first = t[i] << TILE_SHIFT;
+                    let last = first + TILE_CELLS - 1;
+                    outer_mask &= mask_of(i, lo[i].max(first) - first, hi[i].min(last) - first);
+                    let (a, b) = (inner[i].0.max(first), inner[i].1.min(last));
+                    inner_mask &= match a <= b {
+                        true => mask_of(i, a - first, b - first),
+                        false => 0,
+                    };
+                }
+                let mut bits = self.occupied[tile as usize] & outer_mask & !inner_mask;
+                let heads = &self.heads[tile as usize * cells_per_tile::<D>()..];
+                while bits != 0 {
+                    f(heads[bits.trailing_zeros() as usize]);
+                    bits &= bits - 1;
+                }
+            }
+            let mut axis = D;
+            loop {
+                if axis == 0 {
+                    return;
+                }
+                axis -= 1;
+                if t[axis] < tile_hi[axis] {
+                    t[axis] += 1;
+                    break;
+                }
+                t[axis] = tile_lo[axis];
+            }
+        }
     }
 
     /// Distance (m) from `query` to the border of the block of cells within Chebyshev distance
@@ -425,6 +552,59 @@ mod tests {
             n3 += 1;
         });
         assert_eq!(n3, 26);
+    }
+
+    #[test]
+    fn range_masks_select_a_coordinate_range() {
+        // 2D: bit = 8 × row (axis 0) + column (axis 1).
+        assert_eq!(
+            range_mask::<2>(1, 2, 4),
+            0b0001_1100 * 0x0101_0101_0101_0101
+        );
+        assert_eq!(range_mask::<2>(0, 1, 2), 0xFFFF << 8);
+        assert_eq!(range_mask::<2>(0, 0, 7), u64::MAX);
+        assert_eq!(range_mask::<1>(0, 3, 3), 1 << 3);
+    }
+
+    /// The masked ring walk reports exactly the non-empty cells of the ring, as the walk cell
+    /// by cell does, for rings inside, across and beyond the slot box.
+    #[test]
+    fn masked_rings_are_the_occupied_shell_cells() {
+        let mut grid = DenseGrid::<2>::new(0.05, 1.0);
+        let points: Vec<Point<2>> = scatter(400, 3.0)
+            .iter()
+            .map(|p| Vector2::new(p[0], p[1]))
+            .collect();
+        grid.extend(&points);
+        assert!(DenseGrid::<2>::masked());
+        let mut seen = 0;
+        for query in [[0.0, 0.0], [1.43, -1.2], [-4.0, 0.7], [40.0, 40.0]] {
+            let center = grid.key_of(&Vector2::new(query[0], query[1]));
+            for ring in 0..120 {
+                let mut masked = Vec::new();
+                grid.for_each_ring_head_masked(&center, ring, |head| masked.push(head));
+                let mut walked = Vec::new();
+                for_each_ring_cell::<2>(ring, |offset| {
+                    let key = [center[0] + offset[0], center[1] + offset[1]];
+                    if let Some((slot, cell)) = grid.locate(&key)
+                        && grid.slots[slot] != NONE
+                    {
+                        let head = grid.heads[grid.slots[slot] as usize * 64 + cell];
+                        if head != NONE {
+                            walked.push(head);
+                        }
+                    }
+                });
+                masked.sort();
+                walked.sort();
+                assert_eq!(masked, walked, "query {query:?} ring {ring}");
+                seen += masked.len();
+            }
+        }
+        // Every occupied cell lies within 120 rings of the first three queries.
+        let occupied = grid.heads.iter().filter(|&&head| head != NONE).count();
+        assert!(occupied > 300);
+        assert_eq!(seen, 3 * occupied);
     }
 
     /// Same nearest distances as the kd-tree for every query within the radius, the exact
