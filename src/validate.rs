@@ -346,6 +346,7 @@ impl Validate for LoopClosureConfig {
         v.positive("fine_gate_m", ver.fine_gate_m)?;
         v.angle("wide_window_rad", ver.wide_window_rad)?;
         v.within("wide_cell_m", ver.wide_cell_m, 0.01, 1.0)?;
+        v.fraction("wide_max_runner_up_ratio", ver.wide_max_runner_up_ratio)?;
         v.count(
             "fine_max_iterations",
             ver.fine_max_iterations,

@@ -83,6 +83,10 @@ pub struct VerificationConfig {
     /// 2D, wide candidates: cell size (m) of the search's likelihood field (its translation
     /// step; ICP refines what lies between).
     pub wide_cell_m: f64,
+    /// 2D, wide candidates: verified only when no pose of the search a metre or more from its
+    /// best one scores this fraction of the best score or more (1 = no check): two doors or
+    /// pillars alike, metres apart, fit a view equally well, and then the best is chance.
+    pub wide_max_runner_up_ratio: f64,
 }
 
 /// The acceptance gate on the fine ICP's result.
@@ -235,6 +239,7 @@ impl Default for VerificationConfig {
             fine_max_iterations: 30,
             wide_window_rad: 0.5,
             wide_cell_m: 0.1,
+            wide_max_runner_up_ratio: 1.0,
         }
     }
 }

@@ -292,7 +292,8 @@ fn verify_all<P: Places<D>, const D: usize>(
 }
 
 /// [`verify`] from the seed of a correlative search over the wide candidate's window
-/// ([`wide::wide_seed`]); the correction is reported against the prior.
+/// ([`wide::wide_search`]), accepted only when it also passes the search's ratio test; the
+/// correction is reported against the prior.
 fn verify_wide<const D: usize>(
     source: &[crate::geometry::Point<D>],
     target: &KdTarget<D>,
@@ -300,7 +301,7 @@ fn verify_wide<const D: usize>(
     candidate: &Candidate,
     config: &LoopClosureConfig,
 ) -> Verification<D> {
-    let Some(seed) = wide::wide_seed(
+    let Some(search) = wide::wide_search(
         source,
         target.points(),
         prior,
@@ -309,8 +310,18 @@ fn verify_wide<const D: usize>(
     ) else {
         return Verification::rejected(prior);
     };
-    let mut verified = verify(source, target, &seed, &config.verification, &config.gate);
+    let mut verified = verify(
+        source,
+        target,
+        &search.seed(),
+        &config.verification,
+        &config.gate,
+    );
     verified.correction_m = prior.between(&verified.t_older_newer).translation.norm();
+    // The ratio test costs a second search: only for what the gate accepted.
+    if verified.accepted && !search.is_unique(config.verification.wide_max_runner_up_ratio) {
+        verified.accepted = false;
+    }
     verified
 }
 

@@ -2,8 +2,9 @@
 //! turned by tens of degrees, lie outside ICP's basin from the prior. A correlative search
 //! (branch and bound over the older place's likelihood field, [`crate::matching::correlative`])
 //! over the candidate's whole search radius and `wide_window_rad` finds the seed; ICP and the
-//! usual gate then decide, and the pairwise consistency check guards against the aliasing a
-//! wide window invites.
+//! usual gate then decide. A wide window invites aliasing: a seed is kept only when no pose a
+//! metre or more away fits nearly as well (`wide_max_runner_up_ratio`, the ratio test), and
+//! the pairwise consistency check guards the rest.
 
 use super::candidates::Candidate;
 use super::config::VerificationConfig;
@@ -30,23 +31,82 @@ fn search_params(candidate: &Candidate, verification: &VerificationConfig) -> Co
     }
 }
 
-/// The seed `T_older_newer` for ICP: the best pose of `source` (newer place, its frame) on the
-/// field of `target` (older place, its frame) within the candidate's window around `prior`.
-/// None in 3D or without points in range.
-pub fn wide_seed<const D: usize>(
+/// A wide candidate's search: the best pose of the newer place's points on the older place's
+/// field, kept to test later whether another pose fits nearly as well.
+pub struct WideSearch {
+    field: correlative::LikelihoodField,
+    source_points: Vec<[f64; 2]>,
+    centre: correlative::Pose2,
+    params: CorrelativeParams,
+    best: correlative::CorrelativeMatch,
+}
+
+impl WideSearch {
+    /// The seed `T_older_newer` for ICP.
+    pub fn seed<const D: usize>(&self) -> Rigid<D> {
+        correlative::rigid_of(&self.best.pose)
+    }
+
+    /// The ratio test: false when some pose of the window a metre or more from the best one
+    /// scores at least `max_ratio` of the best score (always true at `max_ratio` ≥ 1).
+    pub fn is_unique(&self, max_ratio: f64) -> bool {
+        max_ratio >= 1.0
+            || !correlative::scores_elsewhere(
+                &self.field,
+                &self.source_points,
+                &self.centre,
+                &self.params,
+                ([self.best.pose.x, self.best.pose.y], RUNNER_UP_EXCLUSION_M),
+                max_ratio * self.best.score,
+            )
+    }
+}
+
+/// The search for the seed of `source` (newer place, its frame) on the field of `target`
+/// (older place, its frame) within the candidate's window around `prior`. None in 3D or
+/// without points in range.
+pub fn wide_search<const D: usize>(
+    source: &[Point<D>],
+    target: &[Point<D>],
+    prior: &Rigid<D>,
+    candidate: &Candidate,
+    verification: &VerificationConfig,
+) -> Option<WideSearch> {
+    if D != 2 {
+        return None;
+    }
+    let params = search_params(candidate, verification);
+    let source_points = correlative::planar_points(source);
+    let centre = correlative::pose2_of(prior);
+    let map = target.iter().map(|p| [p[0], p[1]]);
+    let field = correlative::field_for_search(map, &source_points, &centre, &params);
+    let best = correlative::search(&field, &source_points, &centre, &params)?;
+    Some(WideSearch {
+        field,
+        source_points,
+        centre,
+        params,
+        best,
+    })
+}
+
+/// The seed alone ([`wide_search`]), for the tests.
+#[cfg(test)]
+fn wide_seed<const D: usize>(
     source: &[Point<D>],
     target: &[Point<D>],
     prior: &Rigid<D>,
     candidate: &Candidate,
     verification: &VerificationConfig,
 ) -> Option<Rigid<D>> {
-    if D != 2 {
-        return None;
-    }
-    let params = search_params(candidate, verification);
-    let source_points = correlative::planar_points(source);
-    correlative::search_around(target, &source_points, prior, &params).1
+    let search = wide_search(source, target, prior, candidate, verification)?;
+    search
+        .is_unique(verification.wide_max_runner_up_ratio)
+        .then(|| search.seed())
 }
+
+/// A runner-up pose must lie this far (m) from the best one: nearer, it is the same peak.
+const RUNNER_UP_EXCLUSION_M: f64 = 1.0;
 
 #[cfg(test)]
 mod tests {
@@ -113,6 +173,61 @@ mod tests {
         let error = t_true.between(&refined.t_older_newer);
         assert!(error.translation.norm() < 0.01, "{error:?}");
         assert!(error.rotation_angle() < 0.005, "{error:?}");
+    }
+
+    /// A corridor 2 m wide with a pillar every 2 m on one wall: every 2 m along it, the view
+    /// is the same.
+    fn corridor_with_pillars(half_length_m: f64) -> Vec<Point<2>> {
+        let mut points = Vec::new();
+        let n = (2.0 * half_length_m / 0.02) as usize;
+        for i in 0..=n {
+            let x = -half_length_m + i as f64 * 0.02;
+            points.push(Vector2::new(x, -1.0));
+            // The pillars stand 0.3 m out from the upper wall, 0.4 m long.
+            let y = if (x.rem_euclid(2.0) - 1.0).abs() < 0.2 {
+                0.7
+            } else {
+                1.0
+            };
+            points.push(Vector2::new(x, y));
+        }
+        points
+    }
+
+    #[test]
+    fn a_unique_place_passes_the_ratio_test_and_a_periodic_one_fails_it() {
+        let candidate = Candidate {
+            older: 0,
+            newer: 100,
+            distance_m: 3.0,
+            radius_m: 3.5,
+            kind: CandidateKind::Proximity,
+        };
+        let ratio_test = VerificationConfig {
+            wide_max_runner_up_ratio: 0.8,
+            ..VerificationConfig::default()
+        };
+        let off = VerificationConfig {
+            wide_max_runner_up_ratio: 1.0,
+            ..ratio_test
+        };
+        let prior = Rigid2::from_xy_yaw(1.3, 0.2, 0.1);
+        // The L-shaped room fits one pose only.
+        let room = room();
+        let seed = wide_seed(&room, &room, &prior, &candidate, &ratio_test).expect("unique");
+        assert!(seed.translation.norm() <= 0.15, "{seed:?}");
+        // The newer view is the middle 12 m of the corridor; the older place is 40 m of it.
+        let corridor = corridor_with_pillars(20.0);
+        let view: Vec<Point<2>> = corridor_with_pillars(6.0);
+        assert!(wide_seed(&view, &corridor, &prior, &candidate, &ratio_test).is_none());
+        // Without the test, the search returns one of the aliased poses, 2 m apart.
+        let aliased = wide_seed(&view, &corridor, &prior, &candidate, &off).expect("a seed");
+        let along = aliased.translation.x;
+        assert!(
+            (along / 2.0 - (along / 2.0).round()).abs() < 0.1,
+            "{aliased:?}"
+        );
+        assert!(aliased.translation.y.abs() < 0.15, "{aliased:?}");
     }
 
     #[test]

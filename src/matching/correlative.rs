@@ -211,6 +211,65 @@ pub fn search(
     predicted: &Pose2,
     params: &CorrelativeParams,
 ) -> Option<CorrelativeMatch> {
+    let floor = Floor {
+        min_score: f64::NEG_INFINITY,
+        stop_at_first: false,
+    };
+    search_outside(field, points_sensor, predicted, params, None, floor)
+}
+
+/// Whether some pose of the window whose translation lies outside the disc `excluded`
+/// (centre, radius m) scores `min_score` or more: the runner-up test that tells a unique
+/// match from an aliased one. Stops at the first such pose; prunes every block whose bound is
+/// below `min_score`.
+pub fn scores_elsewhere(
+    field: &LikelihoodField,
+    points_sensor: &[[f64; 2]],
+    predicted: &Pose2,
+    params: &CorrelativeParams,
+    excluded: ([f64; 2], f64),
+    min_score: f64,
+) -> bool {
+    let floor = Floor {
+        min_score,
+        stop_at_first: true,
+    };
+    search_outside(
+        field,
+        points_sensor,
+        predicted,
+        params,
+        Some(excluded),
+        floor,
+    )
+    .is_some()
+}
+
+/// What a search may return: only scores of at least `min_score`, and with `stop_at_first`
+/// the first such pose rather than the best.
+#[derive(Clone, Copy)]
+struct Floor {
+    min_score: f64,
+    stop_at_first: bool,
+}
+
+/// [`search`] over the poses whose translation lies outside the disc `excluded` (centre,
+/// radius m), if any, scoring at least the floor.
+fn search_outside(
+    field: &LikelihoodField,
+    points_sensor: &[[f64; 2]],
+    predicted: &Pose2,
+    params: &CorrelativeParams,
+    excluded: Option<([f64; 2], f64)>,
+    floor: Floor,
+) -> Option<CorrelativeMatch> {
+    let outside = |dx: i64, dy: i64| {
+        excluded.is_none_or(|(c, r)| {
+            let x = predicted.x + dx as f64 * field.cell_m - c[0];
+            let y = predicted.y + dy as f64 * field.cell_m - c[1];
+            x * x + y * y >= r * r
+        })
+    };
     let points: Vec<[f64; 2]> = points_sensor
         .iter()
         .filter(|p| p[0].hypot(p[1]) <= params.max_range_m)
@@ -231,16 +290,26 @@ pub fn search(
     // Best bound first; equal bounds in index order (deterministic).
     candidates.sort_by(|a, b| b.bound.total_cmp(&a.bound).then(a.order.cmp(&b.order)));
     let mut best: Option<(f64, i64, i64, i64)> = None;
-    for cand in &candidates {
-        if best.is_some_and(|b| cand.bound <= b.0) {
+    'search: for cand in &candidates {
+        // Sorted by bound: no later block can beat the best or reach the floor either.
+        if best.is_some_and(|b| cand.bound <= b.0) || cand.bound < floor.min_score {
             break;
         }
         let cells = &angles[(cand.angle + window.angles) as usize];
         for dy in window.block(cand.by) {
             for dx in window.block(cand.bx) {
+                if !outside(dx, dy) {
+                    continue;
+                }
                 let s = fine_score(field, cells, dx, dy) * window.prior(cand.angle, dx, dy);
+                if s < floor.min_score {
+                    continue;
+                }
                 if best.is_none_or(|b| s > b.0) {
                     best = Some((s, cand.angle, dx, dy));
+                    if floor.stop_at_first {
+                        break 'search;
+                    }
                 }
             }
         }
