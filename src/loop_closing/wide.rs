@@ -143,6 +143,17 @@ mod tests {
         points
     }
 
+    /// A proximity candidate 3 m apart with a 3.5 m search radius (a wide one).
+    fn candidate_3_5_m() -> Candidate {
+        Candidate {
+            older: 0,
+            newer: 100,
+            distance_m: 3.0,
+            radius_m: 3.5,
+            kind: CandidateKind::Proximity,
+        }
+    }
+
     #[test]
     fn a_place_drifted_three_metres_and_twenty_degrees_is_found_and_verified() {
         // Truth: the newer view is the older one (identity). The drifted estimate puts it
@@ -151,13 +162,7 @@ mod tests {
         let t_true = Rigid2::identity();
         let source: Vec<Point<2>> = room();
         let prior = Rigid2::from_xy_yaw(2.4, -1.8, 0.35);
-        let candidate = Candidate {
-            older: 0,
-            newer: 100,
-            distance_m: 3.0,
-            radius_m: 3.5,
-            kind: CandidateKind::Proximity,
-        };
+        let candidate = candidate_3_5_m();
         let verification = VerificationConfig::default();
         let gate = GateConfig::default();
         let target = KdTarget::new(target_points.clone());
@@ -196,13 +201,7 @@ mod tests {
 
     #[test]
     fn a_unique_place_passes_the_ratio_test_and_a_periodic_one_fails_it() {
-        let candidate = Candidate {
-            older: 0,
-            newer: 100,
-            distance_m: 3.0,
-            radius_m: 3.5,
-            kind: CandidateKind::Proximity,
-        };
+        let candidate = candidate_3_5_m();
         let ratio_test = VerificationConfig {
             wide_max_runner_up_ratio: 0.8,
             ..VerificationConfig::default()
