@@ -344,10 +344,19 @@ impl<const D: usize> DenseGrid<D> {
     /// The ring search; without `want_second` it stops as soon as the nearest point is certain
     /// (the returned margin is then only a bound up to the nearest distance).
     fn search(&self, query: &Point<D>, want_second: bool) -> Option<(&Point<D>, f64, f64)> {
-        if self.points.is_empty() || self.nothing_near(query) {
+        if self.points.is_empty() {
             return None;
         }
         let center = self.key_of(query);
+        // A query inside an allocated tile has a point near it (most queries: a scan's
+        // points fall on the walls they matched before); only the others test the tiles
+        // around it.
+        let own_tile_allocated = self
+            .locate(&center)
+            .is_some_and(|(slot, _)| self.slots[slot] != NONE);
+        if !own_tile_allocated && self.nothing_near(query) {
+            return None;
+        }
         let radius2 = self.search_radius_m * self.search_radius_m;
         let (mut best, mut best_d2, mut second_d2) = (NONE, f64::INFINITY, f64::INFINITY);
         let mut ring = 0i64;
