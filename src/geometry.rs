@@ -254,6 +254,18 @@ pub fn cumulative_distance_m<const D: usize>(
     travelled_m
 }
 
+/// Test scenes: points every `step_m` (or a little less) from `a` to `b`, both ends included.
+#[cfg(test)]
+pub fn points_along(a: [f64; 2], b: [f64; 2], step_m: f64) -> Vec<Point<2>> {
+    let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / step_m) as usize;
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            Point::<2>::new(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -112,6 +112,7 @@ const RUNNER_UP_EXCLUSION_M: f64 = 1.0;
 mod tests {
     use super::*;
     use crate::geometry::Rigid2;
+    use crate::geometry::points_along;
     use crate::loop_closing::CandidateKind;
     use crate::loop_closing::config::GateConfig;
     use crate::loop_closing::verify;
@@ -120,27 +121,20 @@ mod tests {
 
     /// An L-shaped room with a pillar and an alcove, every 2 cm: no symmetry, so one pose fits.
     fn room() -> Vec<Point<2>> {
-        let mut points = Vec::new();
-        let mut wall = |a: [f64; 2], b: [f64; 2]| {
-            let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
-            for i in 0..=n {
-                let t = i as f64 / n as f64;
-                points.push(Vector2::new(
-                    a[0] + t * (b[0] - a[0]),
-                    a[1] + t * (b[1] - a[1]),
-                ));
-            }
-        };
-        wall([-4.0, -3.0], [6.0, -3.0]);
-        wall([6.0, -3.0], [6.0, 1.0]);
-        wall([6.0, 1.0], [2.0, 1.0]);
-        wall([2.0, 1.0], [2.0, 5.0]);
-        wall([2.0, 5.0], [-4.0, 5.0]);
-        wall([-4.0, 5.0], [-4.0, -3.0]);
-        wall([-1.0, 0.0], [-0.5, 0.0]);
-        wall([-0.5, 0.0], [-0.5, 0.6]);
-        wall([-4.0, 2.0], [-3.2, 2.0]);
-        points
+        [
+            ([-4.0, -3.0], [6.0, -3.0]),
+            ([6.0, -3.0], [6.0, 1.0]),
+            ([6.0, 1.0], [2.0, 1.0]),
+            ([2.0, 1.0], [2.0, 5.0]),
+            ([2.0, 5.0], [-4.0, 5.0]),
+            ([-4.0, 5.0], [-4.0, -3.0]),
+            ([-1.0, 0.0], [-0.5, 0.0]),
+            ([-0.5, 0.0], [-0.5, 0.6]),
+            ([-4.0, 2.0], [-3.2, 2.0]),
+        ]
+        .into_iter()
+        .flat_map(|(a, b)| points_along(a, b, 0.02))
+        .collect()
     }
 
     /// A proximity candidate 3 m apart with a 3.5 m search radius (a wide one).

@@ -11,6 +11,7 @@
 use crate::geometry::Point;
 use crate::matching::icp::NearestNeighbours;
 use crate::matching::voxel::voxel_key;
+use std::ops::ControlFlow;
 
 /// No point / end of a cell's list / no tile in a slot.
 const NONE: u32 = u32::MAX;
@@ -264,38 +265,62 @@ impl<const D: usize> DenseGrid<D> {
     fn nothing_near(&self, query: &Point<D>) -> bool {
         let r = self.search_radius_m;
         // The cells of the square's corners, filed as points are.
-        let mut lo = self.key_of(&query.add_scalar(-r));
-        let mut hi = self.key_of(&query.add_scalar(r));
+        let lo = self.key_of(&query.add_scalar(-r));
+        let hi = self.key_of(&query.add_scalar(r));
+        let Some((lo, hi)) = self.clip_to_box(&lo, &hi) else {
+            return true;
+        };
+        let found = self.for_each_tile(&lo, &hi, |_, tile| match tile {
+            NONE => ControlFlow::Continue(()),
+            _ => ControlFlow::Break(()),
+        });
+        found.is_continue()
+    }
+
+    /// The cells `lo..=hi` (cell keys) that lie in the slot box, in box coordinates; None
+    /// when none does.
+    fn clip_to_box(&self, lo: &[i64; D], hi: &[i64; D]) -> Option<([i64; D], [i64; D])> {
+        let (mut box_lo, mut box_hi) = ([0i64; D], [0i64; D]);
         for i in 0..D {
             let last = self.tile_dims[i] as i64 * TILE_CELLS - 1;
-            lo[i] = (lo[i] - self.origin[i]).max(0);
-            hi[i] = (hi[i] - self.origin[i]).min(last);
-            if lo[i] > hi[i] {
-                return true;
+            box_lo[i] = (lo[i] - self.origin[i]).max(0);
+            box_hi[i] = (hi[i] - self.origin[i]).min(last);
+            if box_lo[i] > box_hi[i] {
+                return None;
             }
-            (lo[i], hi[i]) = (lo[i] / TILE_CELLS, hi[i] / TILE_CELLS);
         }
+        Some((box_lo, box_hi))
+    }
+
+    /// Calls `f` with the tile coordinates and the tile (or `NONE`) of every slot whose tile
+    /// holds some of the cells `lo..=hi` (box coordinates, inside the box), last axis fastest,
+    /// until `f` breaks.
+    fn for_each_tile(
+        &self,
+        lo: &[i64; D],
+        hi: &[i64; D],
+        mut f: impl FnMut(&[i64; D], u32) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
+        let (tile_lo, tile_hi) = (lo.map(|v| v >> TILE_SHIFT), hi.map(|v| v >> TILE_SHIFT));
         // Odometer over the tile range.
-        let mut tile = lo;
+        let mut t = tile_lo;
         loop {
-            let slot = tile
+            let slot = t
                 .iter()
                 .zip(&self.tile_dims)
                 .fold(0, |index, (t, n)| index * n + *t as usize);
-            if self.slots[slot] != NONE {
-                return false;
-            }
+            f(&t, self.slots[slot])?;
             let mut axis = D;
             loop {
                 if axis == 0 {
-                    return true;
+                    return ControlFlow::Continue(());
                 }
                 axis -= 1;
-                if tile[axis] < hi[axis] {
-                    tile[axis] += 1;
+                if t[axis] < tile_hi[axis] {
+                    t[axis] += 1;
                     break;
                 }
-                tile[axis] = lo[axis];
+                t[axis] = tile_lo[axis];
             }
         }
     }
@@ -409,62 +434,42 @@ impl<const D: usize> DenseGrid<D> {
     /// tile's cells in the ring's outer block and not in its inner one, as masks; ANDed with
     /// the tile's occupancy they leave only the cells holding points.
     fn for_each_ring_head_masked(&self, center: &[i64; D], ring: i64, mut f: impl FnMut(u32)) {
-        // Cell coordinates within the slot box; the outer block clipped to it.
-        let (mut lo, mut hi) = ([0i64; D], [0i64; D]);
-        let mut inner = [(0i64, 0i64); D];
-        for i in 0..D {
+        // The outer block clipped to the slot box, and the inner block, in box coordinates.
+        let outer_lo = center.map(|c| c - ring);
+        let outer_hi = center.map(|c| c + ring);
+        let Some((lo, hi)) = self.clip_to_box(&outer_lo, &outer_hi) else {
+            return;
+        };
+        let inner: [(i64, i64); D] = std::array::from_fn(|i| {
             let c = center[i] - self.origin[i];
-            let last = self.tile_dims[i] as i64 * TILE_CELLS - 1;
-            (lo[i], hi[i]) = ((c - ring).max(0), (c + ring).min(last));
-            if lo[i] > hi[i] {
-                return;
-            }
-            inner[i] = (c - ring + 1, c + ring - 1);
-        }
-        let (tile_lo, tile_hi) = (lo.map(|v| v >> TILE_SHIFT), hi.map(|v| v >> TILE_SHIFT));
+            (c - ring + 1, c + ring - 1)
+        });
         let mask_of = |axis: usize, a: i64, b: i64| {
             self.range_masks[((axis as i64 * TILE_CELLS + a) * TILE_CELLS + b) as usize]
         };
-        // Odometer over the tiles the outer block touches.
-        let mut t = tile_lo;
-        loop {
-            let slot = t
-                .iter()
-                .zip(&self.tile_dims)
-                .fold(0, |index, (t, n)| index * n + *t as usize);
-            let tile = self.slots[slot];
-            if tile != NONE {
-                let (mut outer_mask, mut inner_mask) = (u64::MAX, u64::MAX);
-                for i in 0..D {
-                    let first = t[i] << TILE_SHIFT;
-                    let last = first + TILE_CELLS - 1;
-                    outer_mask &= mask_of(i, lo[i].max(first) - first, hi[i].min(last) - first);
-                    let (a, b) = (inner[i].0.max(first), inner[i].1.min(last));
-                    inner_mask &= match a <= b {
-                        true => mask_of(i, a - first, b - first),
-                        false => 0,
-                    };
-                }
-                let mut bits = self.occupied[tile as usize] & outer_mask & !inner_mask;
-                let heads = &self.heads[tile as usize * cells_per_tile::<D>()..];
-                while bits != 0 {
-                    f(heads[bits.trailing_zeros() as usize]);
-                    bits &= bits - 1;
-                }
+        let _ = self.for_each_tile(&lo, &hi, |t, tile| {
+            if tile == NONE {
+                return ControlFlow::Continue(());
             }
-            let mut axis = D;
-            loop {
-                if axis == 0 {
-                    return;
-                }
-                axis -= 1;
-                if t[axis] < tile_hi[axis] {
-                    t[axis] += 1;
-                    break;
-                }
-                t[axis] = tile_lo[axis];
+            let (mut outer_mask, mut inner_mask) = (u64::MAX, u64::MAX);
+            for i in 0..D {
+                let first = t[i] << TILE_SHIFT;
+                let last = first + TILE_CELLS - 1;
+                outer_mask &= mask_of(i, lo[i].max(first) - first, hi[i].min(last) - first);
+                let (a, b) = (inner[i].0.max(first), inner[i].1.min(last));
+                inner_mask &= match a <= b {
+                    true => mask_of(i, a - first, b - first),
+                    false => 0,
+                };
             }
-        }
+            let mut bits = self.occupied[tile as usize] & outer_mask & !inner_mask;
+            let heads = &self.heads[tile as usize * cells_per_tile::<D>()..];
+            while bits != 0 {
+                f(heads[bits.trailing_zeros() as usize]);
+                bits &= bits - 1;
+            }
+            ControlFlow::Continue(())
+        });
     }
 
     /// Distance (m) from `query` to the border of the block of cells within Chebyshev distance

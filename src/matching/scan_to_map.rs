@@ -453,24 +453,17 @@ mod tests {
 
     /// A 6 m × 4 m room with a box in it, as points every 2 cm (world frame).
     fn room() -> Vec<Point<2>> {
-        let mut pts = Vec::new();
-        let mut wall = |a: [f64; 2], b: [f64; 2]| {
-            let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
-            for i in 0..=n {
-                let t = i as f64 / n as f64;
-                pts.push(Point::<2>::new(
-                    a[0] + t * (b[0] - a[0]),
-                    a[1] + t * (b[1] - a[1]),
-                ));
-            }
-        };
-        wall([0.0, 0.0], [6.0, 0.0]);
-        wall([6.0, 0.0], [6.0, 4.0]);
-        wall([6.0, 4.0], [0.0, 4.0]);
-        wall([0.0, 4.0], [0.0, 0.0]);
-        wall([2.0, 1.0], [2.8, 1.0]);
-        wall([2.8, 1.0], [2.8, 1.5]);
-        pts
+        [
+            ([0.0, 0.0], [6.0, 0.0]),
+            ([6.0, 0.0], [6.0, 4.0]),
+            ([6.0, 4.0], [0.0, 4.0]),
+            ([0.0, 4.0], [0.0, 0.0]),
+            ([2.0, 1.0], [2.8, 1.0]),
+            ([2.8, 1.0], [2.8, 1.5]),
+        ]
+        .into_iter()
+        .flat_map(|(a, b)| wall(a, b))
+        .collect()
     }
 
     /// The defaults with the correlative search also triggered by poor fits (under 60 %
@@ -548,13 +541,7 @@ mod tests {
 
     /// Wall points every 2 cm from a to b.
     fn wall(a: [f64; 2], b: [f64; 2]) -> Vec<Point<2>> {
-        let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02) as usize;
-        (0..=n)
-            .map(|i| {
-                let t = i as f64 / n as f64;
-                Point::<2>::new(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
-            })
-            .collect()
+        crate::geometry::points_along(a, b, 0.02)
     }
 
     /// A corridor 2 m wide seen from the origin up to `reach_m` ahead (sensor = world frame).

@@ -3,13 +3,24 @@
 use super::*;
 use crate::geometry::{Point, Rigid2};
 
+/// The state of the cell holding world point (x, y), which must lie in the grid.
+fn state_at(grid: &OccupancyGrid, x: f64, y: f64) -> CellState {
+    let (c, r) = grid.cell_of(x, y).unwrap();
+    grid.state(c, r)
+}
+
+/// A wall at x = 2 m from y = −1 to 1 m, a point every 5 cm (robot frame).
+fn wall_at_x_2_m() -> Vec<Point<2>> {
+    (0..=40)
+        .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
+        .collect()
+}
+
 #[test]
 fn wall_scan_marks_free_and_occupied() {
     let config = MappingConfig::default();
     // A robot at the origin facing +x sees a wall at x = 2 m from y = −1 to 1 m.
-    let scan: Vec<Point<2>> = (0..=40)
-        .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
-        .collect();
+    let scan = wall_at_x_2_m();
     let grid = build_map(&[scan], &[Rigid2::identity()], Point::<2>::zeros(), &config).unwrap();
     let (c, r) = grid.cell_of(2.01, 0.01).unwrap();
     assert_eq!(grid.state(c, r), CellState::Occupied);
@@ -58,10 +69,7 @@ fn a_reading_beyond_the_range_limit_clears_free_space_only_up_to_it() {
     // The grid covers 10 m of the long ray plus the margin, not 80 m.
     let extent_m = grid.width as f64 * config.resolution_m;
     assert!(extent_m < 11.5, "{extent_m} m");
-    let state_at = |x: f64, y: f64| {
-        let (c, r) = grid.cell_of(x, y).unwrap();
-        grid.state(c, r)
-    };
+    let state_at = |x: f64, y: f64| state_at(&grid, x, y);
     assert_eq!(state_at(5.0, 0.0), CellState::Free);
     assert_eq!(state_at(9.9, 0.0), CellState::Free);
     assert_eq!(state_at(2.0, 1.0), CellState::Occupied);
@@ -111,10 +119,7 @@ fn far_apart_scans_allocate_only_the_tiles_near_each() {
         "{}",
         grid.allocated_cells()
     );
-    let state_at = |x: f64, y: f64| {
-        let (c, r) = grid.cell_of(x, y).unwrap();
-        grid.state(c, r)
-    };
+    let state_at = |x: f64, y: f64| state_at(&grid, x, y);
     assert_eq!(state_at(2.0, 0.0), CellState::Occupied);
     assert_eq!(state_at(501.0, 300.0), CellState::Free);
     assert_eq!(state_at(250.0, 150.0), CellState::Unknown);
@@ -181,9 +186,7 @@ fn tiled_cells_equal_a_dense_reference() {
 fn last_snapshot_is_the_built_map() {
     let config = MappingConfig::default();
     // A wall at x = 2 m seen from three poses, the middle one too close to be integrated.
-    let scan: Vec<Point<2>> = (0..=40)
-        .map(|i| Point::<2>::new(2.0, -1.0 + i as f64 * 0.05))
-        .collect();
+    let scan = wall_at_x_2_m();
     let scans = vec![scan.clone(), scan.clone(), scan];
     let poses = [
         Rigid2::identity(),
