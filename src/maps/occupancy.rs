@@ -406,19 +406,12 @@ impl OccupancyGrid {
         for p in endpoints_world {
             let (p, is_hit) = clip(p);
             let (ec, er) = self.cell_index(p[0], p[1]);
-            let cells = &mut self.cells;
-            super::bresenham::for_each_cell(sc, sr, ec, er, |c, r| {
-                let (l, _) = cells.cell_mut([col0 + c, row0 + r]);
-                let delta = if is_hit && c == ec && r == er {
-                    hit
-                } else {
-                    miss
-                };
+            let (from, to) = ([col0 + sc, row0 + sr], [col0 + ec, row0 + er]);
+            self.cells.for_each_on_line(from, to, |is_last, l, hits| {
+                let delta = if is_hit && is_last { hit } else { miss };
                 *l = (*l + delta).clamp(lo, hi);
+                *hits += u32::from(is_hit && is_last);
             });
-            if is_hit {
-                *self.cells.cell_mut([col0 + ec, row0 + er]).1 += 1;
-            }
         }
         Ok(())
     }

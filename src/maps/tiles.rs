@@ -143,6 +143,72 @@ impl TiledCells {
         (&mut tile.log_odds[i], &mut tile.hits[i])
     }
 
+    /// The tile (tx, ty) inside the box, allocated if it was not.
+    ///
+    /// # Panics
+    /// If the tile is outside the box ([`TiledCells::cover`] it first).
+    fn tile_mut(&mut self, tx: i64, ty: i64) -> &mut Tile {
+        let slot = self.slot(tx, ty).expect("a cell inside the tile box");
+        match &mut self.slots[slot] {
+            Some(tile) => tile,
+            empty => {
+                self.allocated += 1;
+                empty.insert(Tile::new())
+            }
+        }
+    }
+
+    /// Calls `visit(is_last, log_odds, hits)` for every cell of the line from global cell
+    /// `from` to `to`, the cells [`bresenham::for_each_cell`] visits, in its order, allocating
+    /// tiles as [`TiledCells::cell_mut`] does. The same steps as that walk, with the tile looked
+    /// up only when the line enters one: a ray crosses tens of cells per tile, and the per-cell
+    /// lookup was most of a map build.
+    ///
+    /// [`bresenham::for_each_cell`]: super::bresenham::for_each_cell
+    pub fn for_each_on_line(
+        &mut self,
+        from: [i64; 2],
+        to: [i64; 2],
+        mut visit: impl FnMut(bool, &mut f32, &mut u32),
+    ) {
+        let [c1, r1] = to;
+        let dc = (c1 - from[0]).abs();
+        let dr = -(r1 - from[1]).abs();
+        let step_c = if from[0] < c1 { 1 } else { -1 };
+        let step_r = if from[1] < r1 { 1 } else { -1 };
+        let mut err = dc + dr;
+        let [mut c, mut r] = from;
+        let inside = |offset: i64| (0..TILE_SIDE_CELLS).contains(&offset);
+        loop {
+            let ((tx, mut ox), (ty, mut oy)) = (split(c), split(r));
+            let tile = self.tile_mut(tx, ty);
+            loop {
+                let i = oy * TILE_SIDE_CELLS as usize + ox;
+                let is_last = c == c1 && r == r1;
+                visit(is_last, &mut tile.log_odds[i], &mut tile.hits[i]);
+                if is_last {
+                    return;
+                }
+                let e2 = 2 * err;
+                let (mut next_ox, mut next_oy) = (ox as i64, oy as i64);
+                if e2 >= dr {
+                    err += dr;
+                    c += step_c;
+                    next_ox += step_c;
+                }
+                if e2 <= dc {
+                    err += dc;
+                    r += step_r;
+                    next_oy += step_r;
+                }
+                if !(inside(next_ox) && inside(next_oy)) {
+                    break;
+                }
+                (ox, oy) = (next_ox as usize, next_oy as usize);
+            }
+        }
+    }
+
     /// The global coordinates of the first cell of every allocated tile.
     pub fn allocated_origins(&self) -> impl Iterator<Item = [i64; 2]> + '_ {
         self.slots.iter().enumerate().filter_map(|(i, t)| {
@@ -183,5 +249,42 @@ mod tests {
             [[-64, -192], [0, 0]]
         );
         assert_eq!(cells.unallocated_in([-1, -3], [0, 0]), 8 - 2);
+    }
+
+    #[test]
+    fn a_line_visits_the_bresenham_cells_across_tiles() {
+        // Lines in all eight octants, crossing tile edges (and the negative lattice), short
+        // and long, against the cell-by-cell walk.
+        let ends = [
+            ([0, 0], [200, 37]),
+            ([5, -70], [-130, 20]),
+            ([63, 63], [64, 64]),
+            ([-1, 10], [-1, -150]),
+            ([100, 3], [-20, 3]),
+            ([7, 7], [7, 7]),
+            ([-65, 129], [40, -3]),
+            ([10, 200], [12, -60]),
+        ];
+        for (from, to) in ends {
+            let (mut walked, mut reference) = (TiledCells::default(), TiledCells::default());
+            for cells in [&mut walked, &mut reference] {
+                cells.cover([-4, -4], [4, 4]);
+            }
+            let mut k = 0.0;
+            walked.for_each_on_line(from, to, |is_last, l, h| {
+                k += 1.0;
+                *l += k;
+                *h += u32::from(is_last);
+            });
+            let mut visits = Vec::new();
+            crate::maps::bresenham::for_each_cell(from[0], from[1], to[0], to[1], |c, r| {
+                visits.push([c, r])
+            });
+            for (n, cell) in visits.iter().enumerate() {
+                *reference.cell_mut(*cell).0 += (n + 1) as f32;
+            }
+            *reference.cell_mut(to).1 += 1;
+            assert_eq!(walked, reference, "{from:?} to {to:?}");
+        }
     }
 }
