@@ -266,6 +266,26 @@ pub fn points_along(a: [f64; 2], b: [f64; 2], step_m: f64) -> Vec<Point<2>> {
         .collect()
 }
 
+/// Test scenes: an L-shaped room (x −4…6 m, y −3…5 m, the corner x > 2, y > 1 cut off) with
+/// a pillar and an alcove, every 2 cm: no symmetry, so one pose fits a view of it.
+#[cfg(test)]
+pub fn l_shaped_room() -> Vec<Point<2>> {
+    [
+        ([-4.0, -3.0], [6.0, -3.0]),
+        ([6.0, -3.0], [6.0, 1.0]),
+        ([6.0, 1.0], [2.0, 1.0]),
+        ([2.0, 1.0], [2.0, 5.0]),
+        ([2.0, 5.0], [-4.0, 5.0]),
+        ([-4.0, 5.0], [-4.0, -3.0]),
+        ([-1.0, 0.0], [-0.5, 0.0]),
+        ([-0.5, 0.0], [-0.5, 0.6]),
+        ([-4.0, 2.0], [-3.2, 2.0]),
+    ]
+    .into_iter()
+    .flat_map(|(a, b)| points_along(a, b, 0.02))
+    .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,7 +3,9 @@
 //! keyframes carried to every scan.
 
 use super::places::{KeyframeSubmaps, propagate_to_scans, select_keyframes};
-use super::{ClosureAttempt, LoopClosureConfig, LoopClosureReport, close_loops, odometry_chain};
+use super::{
+    ClosureAttempt, LoopClosureConfig, LoopClosureReport, Preverified, close_loops, odometry_chain,
+};
 use crate::error::Result;
 use crate::geometry::{Point, Rigid2};
 use crate::graph::{Edge, Kernel, PoseGraph, PoseGroup, Se2};
@@ -20,12 +22,14 @@ pub struct LoopClosing {
 }
 
 /// Builds the keyframe pose graph from the ICP track, adds ICP-verified fixed-interval and
-/// proximity closures, optimises, and carries the result to every scan.
+/// proximity closures, optimises, and carries the result to every scan. `preverified`: first-round
+/// verifications already made on the same keyframes (by [`super::VerifyAhead`]), or none.
 pub fn close_loops_2d(
     scans_robot: &[Vec<Point<2>>],
     icp_poses: &[Rigid2],
     odometry_poses: &[Rigid2],
     config: &LoopClosureConfig,
+    preverified: Preverified<2>,
 ) -> Result<LoopClosing> {
     let started = std::time::Instant::now();
     let keyframe_scans = select_keyframes(icp_poses, &config.keyframes);
@@ -50,7 +54,7 @@ pub fn close_loops_2d(
         keyframe_scans: &keyframe_scans,
         verification: config.verification,
     };
-    let closed = close_loops(graph, &places, config)?;
+    let closed = close_loops(graph, &places, config, preverified)?;
     let track = if edges.wheel_offsets_between_keyframes {
         odometry_poses
     } else {

@@ -9,6 +9,7 @@
 //! optimises (first with a widened kernel, then the
 //! configured one). The result is plain data: the graph, every attempt, one report.
 
+pub mod ahead;
 pub mod candidates;
 pub mod config;
 pub mod consistency;
@@ -17,6 +18,7 @@ pub mod places;
 pub mod verify;
 pub mod wide;
 
+pub use ahead::VerifyAhead;
 pub use candidates::{Candidate, CandidateKind};
 pub use config::{
     CandidateConfig, ConsistencyConfig, EdgeConfig, GateConfig, KeyframeConfig, LoopClosureConfig,
@@ -32,7 +34,7 @@ use crate::graph::{Edge, Kernel, OptimizeReport, PoseGraph, PoseGroup, optimize}
 use crate::matching::KdTarget;
 use consistency::{ClosureMeasurement, consistent_subset};
 use serde::Serialize;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
 /// Counts of one kind of loop closure.
@@ -99,6 +101,54 @@ pub struct ClosedLoops<G: PoseGroup> {
     pub report: LoopClosureReport,
 }
 
+/// Verifications made before the first round (by [`VerifyAhead`], while matching still ran),
+/// by (older, newer) place and whether the candidate was wide. The first round takes these
+/// instead of verifying again; they were computed from the same inputs by the same code, so
+/// the outcome is the same whichever of them are there.
+#[derive(Clone, Debug, Default)]
+pub struct Preverified<const D: usize> {
+    by_candidate: BTreeMap<(usize, usize, bool), Verification<D>>,
+}
+
+impl<const D: usize> Preverified<D> {
+    /// Candidates verified.
+    pub fn len(&self) -> usize {
+        self.by_candidate.len()
+    }
+
+    /// True when nothing was verified ahead.
+    pub fn is_empty(&self) -> bool {
+        self.by_candidate.is_empty()
+    }
+
+    fn key(candidate: &Candidate, config: &LoopClosureConfig) -> (usize, usize, bool) {
+        let wide = candidate.is_wide(config.candidates.radius_m);
+        (candidate.older, candidate.newer, wide)
+    }
+
+    fn insert(&mut self, candidate: &Candidate, config: &LoopClosureConfig, v: Verification<D>) {
+        self.by_candidate.insert(Self::key(candidate, config), v);
+    }
+
+    fn get(&self, candidate: &Candidate, config: &LoopClosureConfig) -> Option<Verification<D>> {
+        self.by_candidate
+            .get(&Self::key(candidate, config))
+            .copied()
+    }
+}
+
+/// The candidates a round proposes between places at `positions`, before those already tried
+/// are dropped: both kinds, proximity ones only at every `proximity_stride`-th newer place.
+fn proposed_candidates<const D: usize>(
+    positions: &[crate::geometry::Point<D>],
+    config: &LoopClosureConfig,
+) -> impl Iterator<Item = Candidate> {
+    let stride = config.proximity_stride.max(1);
+    candidates::loop_closure_candidates(positions, &config.candidates)
+        .into_iter()
+        .filter(move |c| c.kind == CandidateKind::Interval || c.newer % stride == 0)
+}
+
 /// The graph over `nodes` with one edge between consecutive nodes, each measuring the
 /// nodes' relative pose with the configured chain standard deviations.
 pub fn odometry_chain<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
@@ -118,11 +168,14 @@ pub fn odometry_chain<G: PoseGroup<Pose = Rigid<D>>, const D: usize>(
 }
 
 /// Adds ICP-verified closures between `places` to `graph` (its nodes and chain built by the
-/// caller; every edge added from here on is a closure) and optimises, round by round.
+/// caller; every edge added from here on is a closure) and optimises, round by round. The
+/// first round takes what `preverified` holds for its candidates (computed at the graph's
+/// input poses).
 pub fn close_loops<G, P, const D: usize>(
     mut graph: PoseGraph<G>,
     places: &P,
     config: &LoopClosureConfig,
+    mut preverified: Preverified<D>,
 ) -> Result<ClosedLoops<G>>
 where
     G: PoseGroup<Pose = Rigid<D>>,
@@ -147,19 +200,15 @@ where
         let positions: Vec<_> = (0..places.len())
             .map(|p| graph.poses[places.node(p)].translation)
             .collect();
-        let candidates: Vec<Candidate> =
-            candidates::loop_closure_candidates(&positions, &config.candidates)
-                .into_iter()
-                .filter(|c| {
-                    c.kind == CandidateKind::Interval
-                        || c.newer % config.proximity_stride.max(1) == 0
-                })
-                .filter(|c| tried.insert((c.older, c.newer)))
-                .collect();
+        let candidates: Vec<Candidate> = proposed_candidates(&positions, config)
+            .filter(|c| tried.insert((c.older, c.newer)))
+            .collect();
         if candidates.is_empty() {
             break;
         }
-        let verified = verify_all(places, &graph.poses, &candidates, config);
+        // Later rounds start from optimised poses: what was verified ahead no longer applies.
+        let known = std::mem::take(&mut preverified);
+        let verified = verify_all(places, &graph.poses, &candidates, config, &known);
         let consistent =
             consistent_among_gated(places, &graph.poses, &candidates, &verified, config);
         for ((candidate, result), consistent) in candidates.iter().zip(&verified).zip(consistent) {
@@ -259,16 +308,22 @@ fn set_cauchy_width<G: PoseGroup>(edges: &mut [Edge<G>], width: f64) {
     }
 }
 
-/// Verifies candidates on two threads; results keep the candidates' order, so the outcome
-/// does not depend on scheduling. Each target is built once per round, however many
-/// candidates share it.
+/// Verifies the candidates `known` does not hold on two threads; results keep the candidates'
+/// order, so the outcome does not depend on scheduling. Each target is built once per round,
+/// however many candidates share it.
 fn verify_all<P: Places<D>, const D: usize>(
     places: &P,
     nodes: &[Rigid<D>],
     candidates: &[Candidate],
     config: &LoopClosureConfig,
+    known: &Preverified<D>,
 ) -> Vec<Verification<D>> {
-    let centers: Vec<usize> = candidates
+    let pending: Vec<Candidate> = candidates
+        .iter()
+        .filter(|c| known.get(c, config).is_none())
+        .copied()
+        .collect();
+    let centers: Vec<usize> = pending
         .iter()
         .map(|c| c.older)
         .collect::<BTreeSet<_>>()
@@ -280,15 +335,37 @@ fn verify_all<P: Places<D>, const D: usize>(
         let target = &targets[centers
             .binary_search(&c.older)
             .expect("every centre has a target")];
-        let source = places.source(c.newer, nodes);
-        let prior = nodes[places.node(c.older)].between(&nodes[places.node(c.newer)]);
-        if c.is_wide(config.candidates.radius_m) {
-            verify_wide(&source, target, &prior, c, config)
-        } else {
-            verify(&source, target, &prior, &config.verification, &config.gate)
-        }
+        verify_candidate(places, nodes, c, target, config)
     };
-    in_two_halves(candidates, verify_one)
+    let mut fresh = in_two_halves(&pending, verify_one).into_iter();
+    candidates
+        .iter()
+        .map(|c| match known.get(c, config) {
+            Some(v) => v,
+            None => fresh
+                .next()
+                .expect("one verification per pending candidate"),
+        })
+        .collect()
+}
+
+/// Registers `candidate`'s newer place to `target` (its older place's) from their relative
+/// pose in `nodes`: from a correlative search's seed when the candidate is wide.
+fn verify_candidate<P: Places<D>, const D: usize>(
+    places: &P,
+    nodes: &[Rigid<D>],
+    candidate: &Candidate,
+    target: &KdTarget<D>,
+    config: &LoopClosureConfig,
+) -> Verification<D> {
+    let source = places.source(candidate.newer, nodes);
+    let (older, newer) = (places.node(candidate.older), places.node(candidate.newer));
+    let prior = nodes[older].between(&nodes[newer]);
+    if candidate.is_wide(config.candidates.radius_m) {
+        verify_wide(&source, target, &prior, candidate, config)
+    } else {
+        verify(&source, target, &prior, &config.verification, &config.gate)
+    }
 }
 
 /// [`verify`] from the seed of a correlative search over the wide candidate's window

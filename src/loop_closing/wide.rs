@@ -112,30 +112,12 @@ const RUNNER_UP_EXCLUSION_M: f64 = 1.0;
 mod tests {
     use super::*;
     use crate::geometry::Rigid2;
-    use crate::geometry::points_along;
+    use crate::geometry::l_shaped_room;
     use crate::loop_closing::CandidateKind;
     use crate::loop_closing::config::GateConfig;
     use crate::loop_closing::verify;
     use crate::matching::KdTarget;
     use nalgebra::Vector2;
-
-    /// An L-shaped room with a pillar and an alcove, every 2 cm: no symmetry, so one pose fits.
-    fn room() -> Vec<Point<2>> {
-        [
-            ([-4.0, -3.0], [6.0, -3.0]),
-            ([6.0, -3.0], [6.0, 1.0]),
-            ([6.0, 1.0], [2.0, 1.0]),
-            ([2.0, 1.0], [2.0, 5.0]),
-            ([2.0, 5.0], [-4.0, 5.0]),
-            ([-4.0, 5.0], [-4.0, -3.0]),
-            ([-1.0, 0.0], [-0.5, 0.0]),
-            ([-0.5, 0.0], [-0.5, 0.6]),
-            ([-4.0, 2.0], [-3.2, 2.0]),
-        ]
-        .into_iter()
-        .flat_map(|(a, b)| points_along(a, b, 0.02))
-        .collect()
-    }
 
     /// A proximity candidate 3 m apart with a 3.5 m search radius (a wide one).
     fn candidate_3_5_m() -> Candidate {
@@ -152,9 +134,9 @@ mod tests {
     fn a_place_drifted_three_metres_and_twenty_degrees_is_found_and_verified() {
         // Truth: the newer view is the older one (identity). The drifted estimate puts it
         // 2.4 m and 1.8 m off and turned by 0.35 rad: ICP from there fails the gate.
-        let target_points = room();
+        let target_points = l_shaped_room();
         let t_true = Rigid2::identity();
-        let source: Vec<Point<2>> = room();
+        let source: Vec<Point<2>> = l_shaped_room();
         let prior = Rigid2::from_xy_yaw(2.4, -1.8, 0.35);
         let candidate = candidate_3_5_m();
         let verification = VerificationConfig::default();
@@ -206,7 +188,7 @@ mod tests {
         };
         let prior = Rigid2::from_xy_yaw(1.3, 0.2, 0.1);
         // The L-shaped room fits one pose only.
-        let room = room();
+        let room = l_shaped_room();
         let seed = wide_seed(&room, &room, &prior, &candidate, &ratio_test).expect("unique");
         assert!(seed.translation.norm() <= 0.15, "{seed:?}");
         // The newer view is the middle 12 m of the corridor; the older place is 40 m of it.

@@ -6,7 +6,7 @@ use crate::config::Config;
 use crate::dataset::Dataset2d;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
-use crate::loop_closing::close_loops_2d;
+use crate::loop_closing::{VerifyAhead, close_loops_2d};
 use crate::maps::occupancy::MapBuilder;
 use crate::maps::{OccupancyGrid, build_map};
 use crate::matching::degeneracy::information_fraction_along;
@@ -17,6 +17,7 @@ pub use crate::outputs::results::SlamRun;
 use crate::outputs::results::{COLOUR_ICP, COLOUR_ODOMETRY, COLOUR_OPTIMIZED};
 use crate::outputs::{mapfiles, plot};
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Runs every stage on one dataset and writes its outputs into `dir`.
 pub fn process_dataset(
@@ -77,35 +78,51 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
         build_map(&scans_robot, poses, sensor_robot, &config.mapping).map_err(in_input)
     };
     // Two cores, while ICP (single-threaded) runs: the second builds the odometry map, which
-    // needs nothing from the later stages, then the ICP map from each pose as it is chosen.
+    // needs nothing from the later stages, then the ICP map from each pose as it is chosen, and
+    // verifies the first loop-closing round's candidates as their keyframes become final.
     // Scans are integrated in the same order as `build_map` would, so the maps are the same.
+    let loop_config = &config.loop_closure;
+    let matching_done = AtomicBool::new(false);
+    let keep_verifying = || !matching_done.load(Ordering::Relaxed);
     let (matched, loop_closing, map_odometry, map_optimized, map_icp) =
         std::thread::scope(|s| -> Result<_> {
             let (pose_tx, pose_rx) = std::sync::mpsc::channel::<(usize, Rigid2)>();
-            let side_maps = s.spawn(|| -> Result<_> {
+            let side_thread = s.spawn(|| -> Result<_> {
                 let map_odometry = map_of(&odometry)?;
                 let mut icp_map = MapBuilder::new(sensor_robot, &config.mapping);
+                let mut ahead = loop_config
+                    .enabled
+                    .then(|| VerifyAhead::new(&scans_robot, loop_config));
                 for (i, pose) in pose_rx {
                     icp_map
                         .add_scan(&scans_robot[i], &pose)
                         .map_err(|e| in_input(e.at_scan(i, &pose)))?;
+                    if let Some(ahead) = &mut ahead {
+                        ahead.add_pose(i, &pose, keep_verifying);
+                    }
                 }
-                Ok((map_odometry, icp_map.into_grid()))
+                let preverified = ahead.map(VerifyAhead::finish).unwrap_or_default();
+                Ok((map_odometry, icp_map.into_grid(), preverified))
             });
             let bar = timer.start_counted("matching", scans_robot.len() as u64);
             let matched = match_scans(&scans_robot, &odometry, config, &bar, |i, pose| {
                 // A closed receiver means the map thread stopped (an error its join reports).
                 pose_tx.send((i, *pose)).ok();
-            })
-            .map_err(in_input)?;
+            });
             drop(pose_tx);
+            // What is left unverified, the graph stage verifies on both cores.
+            matching_done.store(true, Ordering::Relaxed);
+            let matched = matched.map_err(in_input)?;
             timer.start("graph");
-            let loop_closing = match config.loop_closure.enabled {
+            let (map_odometry, map_icp, preverified) =
+                side_thread.join().expect("map thread panicked")?;
+            let loop_closing = match loop_config.enabled {
                 true => Some(close_loops_2d(
                     &scans_robot,
                     &matched.poses,
                     &odometry,
-                    &config.loop_closure,
+                    loop_config,
+                    preverified,
                 )?),
                 false => None,
             };
@@ -114,7 +131,6 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
                 .as_ref()
                 .map(|l| map_of(&l.optimized))
                 .transpose()?;
-            let (map_odometry, map_icp) = side_maps.join().expect("map thread panicked")?;
             Ok((matched, loop_closing, map_odometry, map_optimized, map_icp))
         })?;
     let MatchedScans {

@@ -238,7 +238,12 @@ pub fn close_loops(
     config: &LoopClosureConfig,
 ) -> Result<(Vec<Rigid3>, ClosedLoops<Se3>)> {
     let graph = odometry_chain::<Se3, 3>(poses_velo, &config.edges);
-    let closed = loop_closing::close_loops(graph, &KeyframeScans(keyframes), config)?;
+    let closed = loop_closing::close_loops(
+        graph,
+        &KeyframeScans(keyframes),
+        config,
+        loop_closing::Preverified::default(),
+    )?;
     let corrected = match closed.report.optimizer {
         Some(_) => closed
             .graph
