@@ -80,10 +80,9 @@ impl<'a> VerifyAhead<'a> {
         let nodes = &self.keyframe_poses;
         let positions: Vec<Point<2>> = nodes.iter().map(|p| p.translation).collect();
         let target_reach = self.config.verification.submap_half_width;
-        let ready = proposed_candidates(&positions, self.config).filter(|c| {
-            (self.searched_up_to..ready_end).contains(&c.newer)
-                && c.older + target_reach < nodes.len()
-        });
+        let newer = self.searched_up_to..ready_end;
+        let ready = proposed_candidates(&positions, newer, self.config)
+            .filter(|c| c.older + target_reach < nodes.len());
         for candidate in ready {
             if !keep_going() {
                 return;
@@ -158,7 +157,7 @@ mod tests {
         // Some, not all, of the first round: the last keyframes' candidates wait for the round.
         let keyframes = super::super::places::select_keyframes(&estimate, &config.keyframes);
         let positions: Vec<Point<2>> = keyframes.iter().map(|&i| estimate[i].translation).collect();
-        let first_round = proposed_candidates(&positions, &config).count();
+        let first_round = proposed_candidates(&positions, 0..positions.len(), &config).count();
         assert!(
             preverified.len() >= 5,
             "{} verified ahead",

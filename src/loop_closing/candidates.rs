@@ -149,6 +149,19 @@ pub fn proximity_candidates<const D: usize>(
     min_index_gap: usize,
     max_per_pose: usize,
 ) -> Vec<Candidate> {
+    let all = 0..positions.len();
+    proximity_candidates_of(positions, all, reach, min_index_gap, max_per_pose)
+}
+
+/// [`proximity_candidates`] of the newer poses `newer` only (a pose's pairs depend on the
+/// poses before it alone).
+fn proximity_candidates_of<const D: usize>(
+    positions: &[Point<D>],
+    newer: std::ops::Range<usize>,
+    reach: Reach,
+    min_index_gap: usize,
+    max_per_pose: usize,
+) -> Vec<Candidate> {
     let largest_m = reach.largest();
     if positions.is_empty() || max_per_pose == 0 || largest_m.is_nan() || largest_m <= 0.0 {
         return Vec::new();
@@ -157,7 +170,7 @@ pub fn proximity_candidates<const D: usize>(
     let coords: Vec<[f64; D]> = positions.iter().map(|p| (*p).into()).collect();
     let tree: ImmutableKdTree<f64, D> = ImmutableKdTree::new_from_slice(&coords);
     let mut out = Vec::new();
-    for (j, q) in coords.iter().enumerate() {
+    for (j, q) in coords.iter().enumerate().take(newer.end).skip(newer.start) {
         let mut near: Vec<(f64, usize, f64)> = tree
             .within::<SquaredEuclidean>(q, largest_m * largest_m)
             .into_iter()
@@ -194,14 +207,25 @@ pub fn loop_closure_candidates<const D: usize>(
     positions: &[Point<D>],
     config: &CandidateConfig,
 ) -> Vec<Candidate> {
+    loop_closure_candidates_of(positions, 0..positions.len(), config)
+}
+
+/// [`loop_closure_candidates`] whose newer pose is in `newer`: the same pairs, found without
+/// searching for the others.
+pub fn loop_closure_candidates_of<const D: usize>(
+    positions: &[Point<D>],
+    newer: std::ops::Range<usize>,
+    config: &CandidateConfig,
+) -> Vec<Candidate> {
     let mut all = fixed_interval_candidates(positions, config.interval);
+    all.retain(|c| newer.contains(&c.newer));
     let reach = Reach {
         radius_m: config.radius_m,
         radius_per_m: config.radius_per_m,
         max_radius_m: config.max_radius_m,
     };
-    let proximity =
-        proximity_candidates(positions, reach, config.min_index_gap, config.max_per_pose);
+    let (gap, most) = (config.min_index_gap, config.max_per_pose);
+    let proximity = proximity_candidates_of(positions, newer, reach, gap, most);
     for c in proximity {
         if !all.iter().any(|a| a.older == c.older && a.newer == c.newer) {
             all.push(c);
@@ -229,6 +253,27 @@ mod tests {
                 Vector2::new(10.0 * a.cos(), 10.0 * a.sin())
             })
             .collect()
+    }
+
+    #[test]
+    fn candidates_of_a_range_of_newer_poses_are_those_of_all() {
+        let config = CandidateConfig {
+            interval: 7,
+            radius_per_m: 0.01,
+            max_radius_m: 3.0,
+            ..CandidateConfig::default()
+        };
+        let all = loop_closure_candidates(&two_laps(), &config);
+        let of = |newer: std::ops::Range<usize>| {
+            loop_closure_candidates_of(&two_laps(), newer.clone(), &config)
+        };
+        let joined: Vec<Candidate> = [0..60, 60..61, 61..150, 150..200]
+            .into_iter()
+            .flat_map(of)
+            .collect();
+        assert!(all.len() > 100, "{}", all.len());
+        assert_eq!(joined, all);
+        assert!(of(0..0).is_empty());
     }
 
     #[test]

@@ -66,6 +66,8 @@ pub struct LoopClosureReport {
     pub rejected: usize,
     /// Of the rejected: passed the gate but disagreed with the round's other closures.
     pub inconsistent: usize,
+    /// Of the tried: verified ahead, while matching still ran (2D, first round).
+    pub verified_ahead: usize,
     pub fixed_interval: ClosureCounts,
     pub proximity: ClosureCounts,
     /// g2o χ² of the graph (all verified edges) at the input estimate, and after optimising.
@@ -137,14 +139,16 @@ impl<const D: usize> Preverified<D> {
     }
 }
 
-/// The candidates a round proposes between places at `positions`, before those already tried
-/// are dropped: both kinds, proximity ones only at every `proximity_stride`-th newer place.
+/// The candidates a round proposes between places at `positions` with the newer place in
+/// `newer`, before those already tried are dropped: both kinds, proximity ones only at every
+/// `proximity_stride`-th newer place.
 fn proposed_candidates<const D: usize>(
     positions: &[crate::geometry::Point<D>],
+    newer: std::ops::Range<usize>,
     config: &LoopClosureConfig,
 ) -> impl Iterator<Item = Candidate> {
     let stride = config.proximity_stride.max(1);
-    candidates::loop_closure_candidates(positions, &config.candidates)
+    candidates::loop_closure_candidates_of(positions, newer, &config.candidates)
         .into_iter()
         .filter(move |c| c.kind == CandidateKind::Interval || c.newer % stride == 0)
 }
@@ -200,14 +204,19 @@ where
         let positions: Vec<_> = (0..places.len())
             .map(|p| graph.poses[places.node(p)].translation)
             .collect();
-        let candidates: Vec<Candidate> = proposed_candidates(&positions, config)
-            .filter(|c| tried.insert((c.older, c.newer)))
-            .collect();
+        let candidates: Vec<Candidate> =
+            proposed_candidates(&positions, 0..positions.len(), config)
+                .filter(|c| tried.insert((c.older, c.newer)))
+                .collect();
         if candidates.is_empty() {
             break;
         }
         // Later rounds start from optimised poses: what was verified ahead no longer applies.
         let known = std::mem::take(&mut preverified);
+        report.verified_ahead += candidates
+            .iter()
+            .filter(|c| known.get(c, config).is_some())
+            .count();
         let verified = verify_all(places, &graph.poses, &candidates, config, &known);
         let consistent =
             consistent_among_gated(places, &graph.poses, &candidates, &verified, config);

@@ -87,7 +87,8 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
     let (matched, loop_closing, map_odometry, map_optimized, map_icp) =
         std::thread::scope(|s| -> Result<_> {
             let (pose_tx, pose_rx) = std::sync::mpsc::channel::<(usize, Rigid2)>();
-            let side_thread = s.spawn(|| -> Result<_> {
+            let side = std::thread::Builder::new().name("maps-and-closures".into());
+            let side_thread = side.spawn_scoped(s, || -> Result<_> {
                 let map_odometry = map_of(&odometry)?;
                 let mut icp_map = MapBuilder::new(sensor_robot, &config.mapping);
                 let mut ahead = loop_config
@@ -104,6 +105,8 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
                 let preverified = ahead.map(VerifyAhead::finish).unwrap_or_default();
                 Ok((map_odometry, icp_map.into_grid(), preverified))
             });
+            let side_thread =
+                side_thread.map_err(|e| Error::msg(format!("cannot start a thread: {e}")))?;
             let bar = timer.start_counted("matching", scans_robot.len() as u64);
             let matched = match_scans(&scans_robot, &odometry, config, &bar, |i, pose| {
                 // A closed receiver means the map thread stopped (an error its join reports).
