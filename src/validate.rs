@@ -279,6 +279,7 @@ impl Validate for CorrelativeParams {
         s.within("angular_step_rad", self.angular_step_rad, 1e-4, 1.0)?;
         s.within("cell_m", self.cell_m, 1e-3, 10.0)?;
         s.count("coarse_cells", self.coarse_cells, 1, 64)?;
+        s.count("bound_levels", self.bound_levels, 1, 8)?;
         s.positive("sigma_m", self.sigma_m)?;
         s.within("max_range_m", self.max_range_m, 0.1, 1000.0)?;
         s.within("prior_penalty", self.prior_penalty, 0.0, 1.0)

@@ -29,10 +29,12 @@ pub struct CandidateConfig {
     /// (0 = `radius_m` only). A pair beyond `radius_m` is *wide*: 2D verifies it from a
     /// correlative search over that radius (`[loop_closure.verification] wide_*`), and keeps
     /// it only with a second view of its loop (`[loop_closure.consistency] wide_support_m`).
-    /// Off by default, measured with scripts/bench_logs.sh at 0.03 and `max_radius_m = 4`:
-    /// orebro-s1 0.78 → 0.19 m, belgioioso-s1 0.25 → 0.21 m, MIT CSAIL 0.441 → 0.424 m, but
-    /// edmonton-s1 0.52 → 1.33 m and -s3 0.44 → 1.11 m (wide closures aliased along corridors
-    /// that agree with each other) and Intel's loop closing 0.8 → 8.8 s.
+    /// Off by default. Measured with scripts/bench_logs.sh at 0.03, `max_radius_m = 4` and
+    /// `wide_max_runner_up_ratio = 0.87`: orebro-s1 0.78 → 0.19 m, edmonton 0.52 / 0.77 / 0.44
+    /// → 0.50 / 0.64 / 0.42 m, belgioioso-s1 0.25 → 0.21 m, MIT CSAIL 0.441 → 0.424 m, but
+    /// seattle 0.002-0.004 m worse, ACES 0.093 → 0.094 m, and Intel's graph stage 0.3 → 3 s
+    /// (375 wide searches); without the ratio test edmonton-s1 0.52 → 1.33 m (closures aliased
+    /// along corridors that agree with each other).
     pub radius_per_m: f64,
     /// Proximity candidates: the grown radius is at most this (m).
     pub max_radius_m: f64,

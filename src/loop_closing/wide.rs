@@ -15,6 +15,10 @@ use crate::matching::correlative::{self, CorrelativeParams};
 /// field, and far points of a submap carry its drift.
 const MAX_RANGE_M: f64 = 15.0;
 
+/// Bound levels of the search: blocks of 4, 8, 16 and 32 cells (0.4-3.2 m at 0.1 m), so a
+/// window of up to ±4 m starts from 3 × 3 blocks per angle rather than 21 × 21.
+const WIDE_BOUND_LEVELS: usize = 4;
+
 /// The search's parameters for `candidate`: its radius in translation, the configured
 /// rotation window and cell, no preference for the prior (the prior is what drifted).
 fn search_params(candidate: &Candidate, verification: &VerificationConfig) -> CorrelativeParams {
@@ -24,6 +28,7 @@ fn search_params(candidate: &Candidate, verification: &VerificationConfig) -> Co
         angular_step_rad: 0.02,
         cell_m: verification.wide_cell_m,
         coarse_cells: 4,
+        bound_levels: WIDE_BOUND_LEVELS,
         sigma_m: verification.wide_cell_m,
         max_range_m: MAX_RANGE_M,
         prior_penalty: 0.0,

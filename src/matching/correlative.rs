@@ -4,11 +4,13 @@
 //! only one whose error lies inside the window, so it seeds ICP when the prediction is doubted.
 //!
 //! The field is built per search over the square the scan can reach (an exact Euclidean
-//! distance transform of the map's cells, turned into a Gaussian likelihood), plus a coarse
-//! level holding the maximum of every `coarse_cells`² block of fine cells. The search scores
-//! every angle at the coarse translation step, then refines the best coarse candidates
-//! cell by cell (branch and bound: a coarse score bounds every fine score below it), so the
-//! answer is the exact best cell of the whole window.
+//! distance transform of the map's cells, turned into a Gaussian likelihood), plus bound
+//! levels: the first holds the maximum of every `coarse_cells`² block of fine cells, each
+//! further one (`bound_levels`) blocks twice as wide. The search scores every angle at the
+//! top level's step, then descends depth first, best bound first, into the blocks whose bound
+//! can still beat the best score found (branch and bound: a block's score bounds every score
+//! below it, as in Cartographer's fast correlative matcher), so the answer is the exact best
+//! cell of the whole window.
 
 use crate::geometry::{Point, Rigid};
 use serde::{Deserialize, Serialize};
@@ -54,6 +56,11 @@ pub struct CorrelativeParams {
     pub cell_m: f64,
     /// Fine cells per coarse cell along each axis (the coarse translation step).
     pub coarse_cells: usize,
+    /// Levels of the branch and bound above the fine cells: the first bounds blocks of
+    /// `coarse_cells`² offsets, each further one blocks twice as wide (Cartographer's
+    /// precomputation grids), so a wide window is pruned from a few large blocks down instead
+    /// of scoring every coarse block. 1 = the coarse level alone.
+    pub bound_levels: usize,
     /// Width σ (m) of the Gaussian likelihood around each map point.
     pub sigma_m: f64,
     /// Scan points farther than this (m) from the sensor are not scored (bounds the field).
@@ -78,6 +85,7 @@ impl Default for CorrelativeParams {
             angular_step_rad: 0.01,
             cell_m: 0.05,
             coarse_cells: 4,
+            bound_levels: 1,
             sigma_m: 0.1,
             max_range_m: 15.0,
             prior_penalty: 0.1,
@@ -109,8 +117,9 @@ pub struct LikelihoodField {
     height: usize,
     /// Mean likelihood per fine cell, row-major (y · width + x).
     fine: Vec<f32>,
-    /// coarse[x, y] = max of fine over [x, x + k) × [y, y + k) (k = `coarse_cells`).
-    coarse: Vec<f32>,
+    /// bounds[h][x, y] = max of fine over [x, x + s) × [y, y + s), s = `coarse_cells` · 2^h
+    /// (clipped at the edges): one grid per level of the branch and bound.
+    bounds: Vec<Vec<f32>>,
     coarse_cells: usize,
 }
 
@@ -132,7 +141,7 @@ impl LikelihoodField {
             width: n,
             height: n,
             fine: Vec::new(),
-            coarse: Vec::new(),
+            bounds: Vec::new(),
             coarse_cells: params.coarse_cells.max(1),
         };
         let mut occupied = vec![false; n * n];
@@ -143,8 +152,19 @@ impl LikelihoodField {
         }
         let d2 = squared_distance_transform(&occupied, n, n);
         field.fine = likelihood_of(&d2, cell_m, params.sigma_m);
-        field.coarse = block_max(&field.fine, n, n, field.coarse_cells);
+        field.bounds = vec![block_max(&field.fine, n, n, field.coarse_cells)];
+        for h in 1..params.bound_levels.max(1) {
+            let half = field.block_cells(h - 1) as usize;
+            field
+                .bounds
+                .push(doubled_max(&field.bounds[h - 1], n, n, half));
+        }
         field
+    }
+
+    /// Fine cells per side of a block at bound level `h`.
+    fn block_cells(&self, h: usize) -> i64 {
+        (self.coarse_cells << h) as i64
     }
 
     /// Index of the fine cell holding world point `p`, if inside.
@@ -286,35 +306,27 @@ fn search_outside(
             rotated_cells(field, &points, predicted, yaw)
         })
         .collect();
-    let mut candidates = coarse_candidates(field, &angles, &window);
-    // Best bound first; equal bounds in index order (deterministic).
-    candidates.sort_by(|a, b| b.bound.total_cmp(&a.bound).then(a.order.cmp(&b.order)));
-    let mut best: Option<(f64, i64, i64, i64)> = None;
-    'search: for cand in &candidates {
-        // Sorted by bound: no later block can beat the best or reach the floor either.
-        if best.is_some_and(|b| cand.bound <= b.0) || cand.bound < floor.min_score {
-            break;
-        }
-        let cells = &angles[(cand.angle + window.angles) as usize];
-        for dy in window.block(cand.by) {
-            for dx in window.block(cand.bx) {
-                if !outside(dx, dy) {
-                    continue;
-                }
-                let s = fine_score(field, cells, dx, dy) * window.prior(cand.angle, dx, dy);
-                if s < floor.min_score {
-                    continue;
-                }
-                if best.is_none_or(|b| s > b.0) {
-                    best = Some((s, cand.angle, dx, dy));
-                    if floor.stop_at_first {
-                        break 'search;
-                    }
-                }
-            }
-        }
-    }
-    let (score, a, dx, dy) = best?;
+    let mut bound = BranchAndBound {
+        field,
+        angles: &angles,
+        window: &window,
+        outside: &outside,
+        floor,
+        best: None,
+    };
+    let top = field.bounds.len() - 1;
+    let starts = window.block_starts(-window.cells, window.cells + 1, field.block_cells(top));
+    let roots: Vec<Block> = (-window.angles..=window.angles)
+        .flat_map(|angle| {
+            let starts = &starts;
+            starts
+                .iter()
+                .flat_map(move |&y0| starts.iter().map(move |&x0| (angle, x0, y0)))
+        })
+        .map(|(angle, x0, y0)| bound.block(top, angle, x0, y0))
+        .collect();
+    bound.expand(roots);
+    let (score, a, dx, dy) = bound.best?;
     Some(CorrelativeMatch {
         pose: Pose2 {
             x: predicted.x + dx as f64 * field.cell_m,
@@ -325,11 +337,110 @@ fn search_outside(
     })
 }
 
+/// A block of offsets at one angle: translations [x0, x0 + s) × [y0, y0 + s) (clipped to the
+/// window), s the block size of its level, and an upper bound on their scores.
+struct Block {
+    bound: f64,
+    level: usize,
+    angle: i64,
+    x0: i64,
+    y0: i64,
+}
+
+/// The depth-first branch and bound of one search: blocks best bound first at every level,
+/// pruned once their bound cannot beat the best score found (or reach the floor).
+struct BranchAndBound<'a, F: Fn(i64, i64) -> bool> {
+    field: &'a LikelihoodField,
+    angles: &'a [Vec<(i64, i64)>],
+    window: &'a Window,
+    /// Whether an offset lies outside the excluded disc.
+    outside: &'a F,
+    floor: Floor,
+    /// (score, angle, dx, dy) of the best offset so far.
+    best: Option<(f64, i64, i64, i64)>,
+}
+
+impl<F: Fn(i64, i64) -> bool> BranchAndBound<'_, F> {
+    fn cells(&self, angle: i64) -> &[(i64, i64)] {
+        &self.angles[(angle + self.window.angles) as usize]
+    }
+
+    fn block(&self, level: usize, angle: i64, x0: i64, y0: i64) -> Block {
+        let size = self.field.block_cells(level);
+        let (xs, ys) = (self.window.span(x0, size), self.window.span(y0, size));
+        let values = &self.field.bounds[level];
+        let bound = mean_over(self.field, values, self.cells(angle), x0, y0)
+            * self.window.span_prior(angle, xs, ys);
+        Block {
+            bound,
+            level,
+            angle,
+            x0,
+            y0,
+        }
+    }
+
+    /// Searches `blocks` (one level) best bound first (equal bounds in the given order);
+    /// true once the floor's first pose is found and the search is to stop.
+    fn expand(&mut self, mut blocks: Vec<Block>) -> bool {
+        blocks.sort_by(|a, b| b.bound.total_cmp(&a.bound));
+        for block in blocks {
+            // Sorted by bound: no later block can beat the best or reach the floor either.
+            if self.best.is_some_and(|b| block.bound <= b.0) || block.bound < self.floor.min_score {
+                break;
+            }
+            let stop = match block.level {
+                0 => self.score_offsets(&block),
+                level => {
+                    let size = self.field.block_cells(level);
+                    let child = self.field.block_cells(level - 1);
+                    let xs = self.window.block_starts(block.x0, block.x0 + size, child);
+                    let ys = self.window.block_starts(block.y0, block.y0 + size, child);
+                    let children: Vec<Block> = ys
+                        .iter()
+                        .flat_map(|&y0| xs.iter().map(move |&x0| (x0, y0)))
+                        .map(|(x0, y0)| self.block(level - 1, block.angle, x0, y0))
+                        .collect();
+                    self.expand(children)
+                }
+            };
+            if stop {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Scores every offset of a lowest-level block; true as [`Self::expand`].
+    fn score_offsets(&mut self, block: &Block) -> bool {
+        let size = self.field.block_cells(0);
+        for dy in self.window.span(block.y0, size) {
+            for dx in self.window.span(block.x0, size) {
+                if !(self.outside)(dx, dy) {
+                    continue;
+                }
+                let cells = self.cells(block.angle);
+                let s =
+                    fine_score(self.field, cells, dx, dy) * self.window.prior(block.angle, dx, dy);
+                if s < self.floor.min_score {
+                    continue;
+                }
+                if self.best.is_none_or(|b| s > b.0) {
+                    self.best = Some((s, block.angle, dx, dy));
+                    if self.floor.stop_at_first {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
 /// The search window in steps: angles −angles..=angles, cells −cells..=cells per axis.
 struct Window {
     angles: i64,
     cells: i64,
-    coarse: i64,
     penalty: f64,
 }
 
@@ -338,20 +449,20 @@ impl Window {
         Self {
             angles: (params.window_rad / params.angular_step_rad).round() as i64,
             cells: (params.window_m / cell_m).round() as i64,
-            coarse: params.coarse_cells.max(1) as i64,
             penalty: params.prior_penalty,
         }
     }
 
-    /// Number of coarse blocks per axis.
-    fn blocks(&self) -> i64 {
-        (2 * self.cells + 1 + self.coarse - 1) / self.coarse
+    /// The offsets [start, start + size) inside the window.
+    fn span(&self, start: i64, size: i64) -> std::ops::Range<i64> {
+        start..(start + size).min(self.cells + 1)
     }
 
-    /// The fine offsets of coarse block `b`.
-    fn block(&self, b: i64) -> std::ops::Range<i64> {
-        let start = -self.cells + b * self.coarse;
-        start..(start + self.coarse).min(self.cells + 1)
+    /// Starts of the blocks of `size` offsets that tile [from, to) within the window.
+    fn block_starts(&self, from: i64, to: i64, size: i64) -> Vec<i64> {
+        (from..to.min(self.cells + 1))
+            .step_by(size as usize)
+            .collect()
     }
 
     /// The prior factor of an offset (angle steps, cells).
@@ -367,8 +478,8 @@ impl Window {
         1.0 - self.penalty * (t + r) / 2.0
     }
 
-    /// The largest prior factor in block (bx, by): its offset nearest the centre.
-    fn block_prior(&self, a: i64, bx: i64, by: i64) -> f64 {
+    /// The largest prior factor over offsets `xs` × `ys`: the one nearest the centre.
+    fn span_prior(&self, a: i64, xs: std::ops::Range<i64>, ys: std::ops::Range<i64>) -> f64 {
         let nearest = |r: std::ops::Range<i64>| {
             if r.start <= 0 && r.end > 0 {
                 0
@@ -378,43 +489,8 @@ impl Window {
                 r.end - 1
             }
         };
-        self.prior(a, nearest(self.block(bx)), nearest(self.block(by)))
+        self.prior(a, nearest(xs), nearest(ys))
     }
-}
-
-/// One coarse cell of the search: an upper bound on the scores of its fine offsets.
-struct Candidate {
-    bound: f64,
-    order: usize,
-    angle: i64,
-    bx: i64,
-    by: i64,
-}
-
-fn coarse_candidates(
-    field: &LikelihoodField,
-    angles: &[Vec<(i64, i64)>],
-    window: &Window,
-) -> Vec<Candidate> {
-    let blocks = window.blocks();
-    let mut out = Vec::with_capacity(angles.len() * (blocks * blocks) as usize);
-    for (ai, cells) in angles.iter().enumerate() {
-        let angle = ai as i64 - window.angles;
-        for by in 0..blocks {
-            for bx in 0..blocks {
-                let (dx, dy) = (window.block(bx).start, window.block(by).start);
-                let bound = coarse_score(field, cells, dx, dy) * window.block_prior(angle, bx, by);
-                out.push(Candidate {
-                    bound,
-                    order: out.len(),
-                    angle,
-                    bx,
-                    by,
-                });
-            }
-        }
-    }
-    out
 }
 
 /// Fine cells of `points` rotated to `yaw` about the sensor and moved to the prediction.
@@ -438,10 +514,6 @@ fn rotated_cells(
 
 fn fine_score(field: &LikelihoodField, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
     mean_over(field, &field.fine, cells, dx, dy)
-}
-
-fn coarse_score(field: &LikelihoodField, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
-    mean_over(field, &field.coarse, cells, dx, dy)
 }
 
 fn mean_over(
@@ -556,6 +628,28 @@ fn block_max(values: &[f32], width: usize, height: usize, k: usize) -> Vec<f32> 
             out[y * width + x] = (y..(y + k).min(height))
                 .map(|yy| rows[yy * width + x])
                 .fold(0.0, f32::max);
+        }
+    }
+    out
+}
+
+/// out[x, y] = max of `values` at (x, y), (x + s, y), (x, y + s) and (x + s, y + s), those
+/// inside: where values[x, y] is the max over [x, x + s)², out is the max over [x, x + 2s)².
+fn doubled_max(values: &[f32], width: usize, height: usize, s: usize) -> Vec<f32> {
+    let mut out = values.to_vec();
+    for y in 0..height {
+        for x in 0..width {
+            let mut m = values[y * width + x];
+            if x + s < width {
+                m = m.max(values[y * width + x + s]);
+            }
+            if y + s < height {
+                m = m.max(values[(y + s) * width + x]);
+                if x + s < width {
+                    m = m.max(values[(y + s) * width + x + s]);
+                }
+            }
+            out[y * width + x] = m;
         }
     }
     out
@@ -691,8 +785,36 @@ mod tests {
         assert_eq!(m.pose, truth);
     }
 
+    /// The best score over every offset of the window, and whether one outside `excluded`
+    /// reaches `floor`, by brute force.
+    fn brute_force(
+        field: &LikelihoodField,
+        scan: &[[f64; 2]],
+        predicted: &Pose2,
+        p: &CorrelativeParams,
+        excluded: ([f64; 2], f64),
+        floor: f64,
+    ) -> (f64, bool) {
+        let w = Window::new(p, p.cell_m);
+        let (mut best, mut elsewhere) = (f64::MIN, false);
+        for a in -w.angles..=w.angles {
+            let yaw = predicted.yaw + a as f64 * p.angular_step_rad;
+            let cells = rotated_cells(field, scan, predicted, yaw);
+            for dy in -w.cells..=w.cells {
+                for dx in -w.cells..=w.cells {
+                    let s = fine_score(field, &cells, dx, dy) * w.prior(a, dx, dy);
+                    best = best.max(s);
+                    let x = predicted.x + dx as f64 * p.cell_m - excluded.0[0];
+                    let y = predicted.y + dy as f64 * p.cell_m - excluded.0[1];
+                    elsewhere |= x.hypot(y) >= excluded.1 && s >= floor;
+                }
+            }
+        }
+        (best, elsewhere)
+    }
+
     #[test]
-    fn branch_and_bound_equals_brute_force() {
+    fn branch_and_bound_equals_brute_force_at_every_depth() {
         let map = room();
         let truth = Pose2 {
             x: 1.0,
@@ -705,26 +827,54 @@ mod tests {
             yaw: 0.0,
         };
         let scan = scan_from(&truth, &map);
-        let p = CorrelativeParams {
-            window_m: 0.4,
-            window_rad: 0.15,
-            angular_step_rad: 0.05,
-            ..params()
-        };
-        let field = field_for_search(map.iter().copied(), &scan, &predicted, &p);
-        let m = search(&field, &scan, &predicted, &p).unwrap();
-        let w = Window::new(&p, p.cell_m);
-        let mut best = f64::MIN;
-        for a in -w.angles..=w.angles {
-            let yaw = predicted.yaw + a as f64 * p.angular_step_rad;
-            let cells = rotated_cells(&field, &scan, &predicted, yaw);
-            for dy in -w.cells..=w.cells {
-                for dx in -w.cells..=w.cells {
-                    best = best.max(fine_score(&field, &cells, dx, dy) * w.prior(a, dx, dy));
+        // 0.85 m: 35 offsets per axis, not a whole number of blocks at any level.
+        for bound_levels in 1..=4 {
+            let p = CorrelativeParams {
+                window_m: 0.85,
+                window_rad: 0.15,
+                angular_step_rad: 0.05,
+                bound_levels,
+                ..params()
+            };
+            let field = field_for_search(map.iter().copied(), &scan, &predicted, &p);
+            let m = search(&field, &scan, &predicted, &p).unwrap();
+            let around_best = ([m.pose.x, m.pose.y], 0.3);
+            for ratio in [0.5, 0.9, 0.999] {
+                let floor = ratio * m.score;
+                let (best, elsewhere) =
+                    brute_force(&field, &scan, &predicted, &p, around_best, floor);
+                assert_eq!(m.score, best, "{bound_levels} levels");
+                let found = scores_elsewhere(&field, &scan, &predicted, &p, around_best, floor);
+                assert_eq!(found, elsewhere, "{bound_levels} levels, ratio {ratio}");
+            }
+            // The search lands within a cell and a step of the truth at every depth.
+            assert!((m.pose.x - truth.x).abs() <= p.cell_m, "{m:?}");
+            assert!((m.pose.y - truth.y).abs() <= p.cell_m, "{m:?}");
+            assert!(
+                (m.pose.yaw - truth.yaw).abs() <= p.angular_step_rad,
+                "{m:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn each_bound_level_is_the_max_over_its_block() {
+        let (w, h) = (13, 9);
+        let v: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 11) as f32).collect();
+        let k = 2;
+        let levels = [block_max(&v, w, h, k)];
+        let doubled = doubled_max(&levels[0], w, h, k);
+        for y in 0..h {
+            for x in 0..w {
+                let mut want = 0.0f32;
+                for yy in y..(y + 2 * k).min(h) {
+                    for xx in x..(x + 2 * k).min(w) {
+                        want = want.max(v[yy * w + xx]);
+                    }
                 }
+                assert_eq!(doubled[y * w + x], want, "({x}, {y})");
             }
         }
-        assert_eq!(m.score, best);
     }
 
     #[test]
