@@ -11,9 +11,8 @@ use crate::geometry::{Point, Rigid2};
 use crate::matching::KdTarget;
 use std::collections::BTreeMap;
 
-/// Keyframes between two candidate searches: each search runs over every keyframe so far
-/// (a kd-tree of positions, ~1 ms for 2,000), so searching at every keyframe would cost more
-/// than the verifications.
+/// Keyframes between two candidate searches: each search builds a kd-tree of every keyframe
+/// position so far, which at every keyframe would cost time quadratic in the log's length.
 const KEYFRAMES_PER_SEARCH: usize = 32;
 
 /// Verifies first-round candidates as the track's poses arrive (see the module docs).
