@@ -82,16 +82,13 @@ pub fn wide_search<const D: usize>(
     }
     let params = search_params(candidate, verification);
     let source_points = correlative::planar_points(source);
-    let centre = correlative::pose2_of(prior);
-    let map = target.iter().map(|p| [p[0], p[1]]);
-    let field = correlative::field_for_search(map, &source_points, &centre, &params);
-    let best = correlative::search(&field, &source_points, &centre, &params)?;
+    let (field, best) = correlative::search_around(target, &source_points, prior, &params);
     Some(WideSearch {
         field,
+        centre: correlative::pose2_of(prior),
+        best: best?,
         source_points,
-        centre,
         params,
-        best,
     })
 }
 

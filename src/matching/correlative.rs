@@ -360,8 +360,9 @@ struct BranchAndBound<'a, F: Fn(i64, i64) -> bool> {
     best: Option<(f64, i64, i64, i64)>,
 }
 
-impl<F: Fn(i64, i64) -> bool> BranchAndBound<'_, F> {
-    fn cells(&self, angle: i64) -> &[(i64, i64)] {
+impl<'a, F: Fn(i64, i64) -> bool> BranchAndBound<'a, F> {
+    /// The points' cells at `angle` (borrowed from the search, not from `self`).
+    fn cells(&self, angle: i64) -> &'a [(i64, i64)] {
         &self.angles[(angle + self.window.angles) as usize]
     }
 
@@ -414,12 +415,12 @@ impl<F: Fn(i64, i64) -> bool> BranchAndBound<'_, F> {
     /// Scores every offset of a lowest-level block; true as [`Self::expand`].
     fn score_offsets(&mut self, block: &Block) -> bool {
         let size = self.field.block_cells(0);
+        let cells = self.cells(block.angle);
         for dy in self.window.span(block.y0, size) {
             for dx in self.window.span(block.x0, size) {
                 if !(self.outside)(dx, dy) {
                     continue;
                 }
-                let cells = self.cells(block.angle);
                 let s =
                     fine_score(self.field, cells, dx, dy) * self.window.prior(block.angle, dx, dy);
                 if s < self.floor.min_score {
@@ -661,19 +662,19 @@ pub fn planar_points<const D: usize>(points: &[Point<D>]) -> Vec<[f64; 2]> {
 }
 
 /// One search of `points_sensor` (planar, sensor frame) around `prior` on the field of
-/// `map_points`: the field (to score other poses on) and the best pose as a transform (None
-/// without scan points in range). The scan matcher's rescue and the wide loop-closure
-/// verification both start here.
+/// `map_points`: the field (to score other poses on) and the best match (None without scan
+/// points in range). The scan matcher's rescue and the wide loop-closure verification both
+/// start here.
 pub fn search_around<const D: usize>(
     map_points: &[Point<D>],
     points_sensor: &[[f64; 2]],
     prior: &Rigid<D>,
     params: &CorrelativeParams,
-) -> (LikelihoodField, Option<Rigid<D>>) {
+) -> (LikelihoodField, Option<CorrelativeMatch>) {
     let centre = pose2_of(prior);
     let map = map_points.iter().map(|p| [p[0], p[1]]);
     let field = field_for_search(map, points_sensor, &centre, params);
-    let found = search(&field, points_sensor, &centre, params).map(|m| rigid_of(&m.pose));
+    let found = search(&field, points_sensor, &centre, params);
     (field, found)
 }
 

@@ -286,7 +286,7 @@ impl<const D: usize> ScanToMap<D> {
         let points = correlative::planar_points(source);
         let map = self.local_map.field_points();
         let (field, seed) = correlative::search_around(&map, &points, predicted, c);
-        let seed = seed?;
+        let seed: Rigid<D> = correlative::rigid_of(&seed?.pose);
         let prior = TranslationPrior {
             position: seed.translation,
             weight: self.params.registration.translation_prior_weight,
