@@ -171,40 +171,25 @@ impl TiledCells {
         to: [i64; 2],
         mut visit: impl FnMut(bool, &mut f32, &mut u32),
     ) {
-        let [c1, r1] = to;
-        let dc = (c1 - from[0]).abs();
-        let dr = -(r1 - from[1]).abs();
-        let step_c = if from[0] < c1 { 1 } else { -1 };
-        let step_r = if from[1] < r1 { 1 } else { -1 };
-        let mut err = dc + dr;
-        let [mut c, mut r] = from;
+        let mut line = super::bresenham::Line::new(from, to);
         let inside = |offset: i64| (0..TILE_SIDE_CELLS).contains(&offset);
         loop {
-            let ((tx, mut ox), (ty, mut oy)) = (split(c), split(r));
+            let [c, r] = line.cell();
+            let ((tx, ox), (ty, oy)) = (split(c), split(r));
             let tile = self.tile_mut(tx, ty);
+            let [mut ox, mut oy] = [ox as i64, oy as i64];
             loop {
-                let i = oy * TILE_SIDE_CELLS as usize + ox;
-                let is_last = c == c1 && r == r1;
+                let i = (oy * TILE_SIDE_CELLS + ox) as usize;
+                let is_last = line.is_last();
                 visit(is_last, &mut tile.log_odds[i], &mut tile.hits[i]);
                 if is_last {
                     return;
                 }
-                let e2 = 2 * err;
-                let (mut next_ox, mut next_oy) = (ox as i64, oy as i64);
-                if e2 >= dr {
-                    err += dr;
-                    c += step_c;
-                    next_ox += step_c;
-                }
-                if e2 <= dc {
-                    err += dc;
-                    r += step_r;
-                    next_oy += step_r;
-                }
-                if !(inside(next_ox) && inside(next_oy)) {
+                let [dc, dr] = line.advance();
+                (ox, oy) = (ox + dc, oy + dr);
+                if !(inside(ox) && inside(oy)) {
                     break;
                 }
-                (ox, oy) = (next_ox as usize, next_oy as usize);
             }
         }
     }
