@@ -53,13 +53,12 @@ pub struct PredictionConfig {
     /// odometry curves ~3°/m while driving straight) would otherwise become a heading drift.
     pub calibrate_odometry: bool,
     /// Also learn the forward-distance scale c (off: c = 0), from the intervals that pass
-    /// `calibration_min_forward_information`. Off by default, measured with
-    /// scripts/bench_logs.sh over the whole table: on, it cuts the error of the
-    /// corrupted-odometry logs (their odometry is 2 % short; acapulco 0.28-0.37 → 0.10-0.15 m,
-    /// orebro-s1 0.78 → 0.10 m, seattle ≤ 0.08 m) but worsens MIT CSAIL (0.44 → 0.70 m;
-    /// 0.43-0.76 m under small perturbations of other parameters against 0.30-0.47 m without
-    /// it, although MIT's odometry is 2 % short too), ACES (0.093 → 0.115 m) and edmonton-s1
-    /// (0.52 → 0.73 m). (Before the correlative rescue of would-be fallbacks MIT went to 3.3 m.)
+    /// `calibration_min_forward_information`. On by default together with
+    /// `[matching.registration] translation_prior_half_weight_m` (session 10, whole table):
+    /// alone it learned a scale short of the truth where ICP was held back by the constant
+    /// prior (ACES −1.1 %), and worsened MIT CSAIL, ACES and edmonton-s1; once the prior's
+    /// weight falls with the step, ICP's steps are no longer pulled short and the scale it
+    /// teaches is right (MIT CSAIL +2.35 %, its odometry being 2.2 % short).
     pub calibrate_forward_scale: bool,
     /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
     /// follows slow changes (load, floor, tyre wear).
@@ -87,7 +86,7 @@ impl Default for PredictionConfig {
     fn default() -> Self {
         Self {
             calibrate_odometry: true,
-            calibrate_forward_scale: false,
+            calibrate_forward_scale: true,
             calibration_window_scans: 500.0,
             calibration_max_yaw_error_rad: 0.05,
             calibration_max_forward_error_m: 0.1,

@@ -134,6 +134,14 @@ pub struct RegistrationParams {
     /// measures distance well, and a corridor gives point-to-point ICP nothing to hold on to
     /// along it.
     pub translation_prior_weight: f64,
+    /// The step (m, from the last registered scan to the prediction) at which the
+    /// prediction's weight is half `translation_prior_weight`; it falls as 1 / (1 + (d /
+    /// this)²), as odometry's error grows with the distance it covers (0 = constant weight).
+    /// With a constant weight, scans 0.5-1 m apart were registered 0.4-1.4 % short of the
+    /// truth along the robot's path (the simulated logs' odometry is 2 % short, and the
+    /// prediction held the fit back wherever only a few features measure that direction);
+    /// at 5 cm (most of Intel's and ACES's steps) it is 97 % of the configured weight.
+    pub translation_prior_half_weight_m: f64,
     /// After the adaptive-gate ICP, refine once more with the gate capped at this (m), so
     /// the final fit uses only close pairs (0 = off). The wide first stage captures large
     /// prediction errors; the narrow one removes the pull of far, wrong pairs.
@@ -143,12 +151,27 @@ pub struct RegistrationParams {
     pub sparse_stage_stride: usize,
 }
 
+impl RegistrationParams {
+    /// The prediction's weight as an ICP pair after a step of `step_m` from the last
+    /// registered scan. Odometry's error grows with the distance it covers, σ² ∝ 1 + (d /
+    /// d½)², so its information, the weight, is `translation_prior_weight` / (1 + (d / d½)²)
+    /// with d½ = `translation_prior_half_weight_m` (0: the weight is constant).
+    pub fn translation_prior_weight_at(&self, step_m: f64) -> f64 {
+        let half_m = self.translation_prior_half_weight_m;
+        match half_m > 0.0 {
+            true => self.translation_prior_weight / (1.0 + (step_m / half_m).powi(2)),
+            false => self.translation_prior_weight,
+        }
+    }
+}
+
 impl Default for RegistrationParams {
     fn default() -> Self {
         Self {
             min_translation_m: 0.05,
             min_rotation_rad: 0.02,
             translation_prior_weight: 5.0,
+            translation_prior_half_weight_m: 0.3,
             refine_threshold_m: 0.1,
             sparse_stage_stride: 1,
         }
@@ -322,5 +345,24 @@ mod tests {
             assert!(ScanToMapParams::FIELD_NAMES.contains(sub), "{sub}");
             assert!(!ScanToMapParams::FIELD_NAMES.contains(old), "{old}");
         }
+    }
+
+    /// The weight is the configured one for a step of 0, half of it at d½, a fifth at 2 d½
+    /// (information ∝ 1 / (1 + (d / d½)²)), and constant with d½ = 0.
+    #[test]
+    fn the_prior_weight_falls_with_the_step_as_odometry_information() {
+        let constant = RegistrationParams {
+            translation_prior_weight: 5.0,
+            translation_prior_half_weight_m: 0.0,
+            ..RegistrationParams::default()
+        };
+        assert_eq!(constant.translation_prior_weight_at(3.0), 5.0);
+        let falling = RegistrationParams {
+            translation_prior_half_weight_m: 0.4,
+            ..constant
+        };
+        assert_eq!(falling.translation_prior_weight_at(0.0), 5.0);
+        assert!((falling.translation_prior_weight_at(0.4) - 2.5).abs() < 1e-12);
+        assert!((falling.translation_prior_weight_at(0.8) - 1.0).abs() < 1e-12);
     }
 }

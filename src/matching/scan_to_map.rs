@@ -199,7 +199,7 @@ impl<const D: usize> ScanToMap<D> {
         };
         let prior = TranslationPrior {
             position: predicted.translation,
-            weight: self.params.registration.translation_prior_weight,
+            weight: self.translation_prior_weight(predicted),
         };
         let mut result = self.align_from(source, target, predicted, &prior, &icp_params);
         if result.inlier_fraction < self.params.retry.inlier_fraction {
@@ -256,6 +256,15 @@ impl<const D: usize> ScanToMap<D> {
             && corrects_within(predicted, result, allowed_m, allowed_rad)
     }
 
+    /// The prediction's weight as an ICP pair, for the step from the last registered scan.
+    fn translation_prior_weight(&self, predicted: &Rigid<D>) -> f64 {
+        let step_m = self
+            .last_registered
+            .as_ref()
+            .map_or(0.0, |last| last.between(predicted).translation.norm());
+        self.params.registration.translation_prior_weight_at(step_m)
+    }
+
     /// True when the prediction moved at least the correlative trigger since the last
     /// registered scan (a trigger of 0 is off).
     fn moved_far(&self, predicted: &Rigid<D>) -> bool {
@@ -289,7 +298,7 @@ impl<const D: usize> ScanToMap<D> {
         let seed: Rigid<D> = correlative::rigid_of(&seed?.pose);
         let prior = TranslationPrior {
             position: seed.translation,
-            weight: self.params.registration.translation_prior_weight,
+            weight: self.translation_prior_weight(predicted),
         };
         let candidate = self.align_from(source, target, &seed, &prior, icp_params);
         let limits = &self.params.plausibility;
@@ -579,6 +588,59 @@ mod tests {
         assert!(next.icp.expect("registered").inlier_fraction > 0.9);
         let (_, lost) = after_new_ground(false);
         assert!(lost.fallback, "{lost:?}");
+    }
+
+    /// A corridor 2 m wide and 12 m long whose walls only a door recess (0.2 m deep, 1 m
+    /// wide) breaks: the scan measures the position along it by the recess's two jambs alone.
+    fn corridor_with_a_door() -> Vec<Point<2>> {
+        [
+            ([0.0, -1.0], [12.0, -1.0]),
+            ([0.0, 1.0], [5.0, 1.0]),
+            ([5.0, 1.0], [5.0, 1.2]),
+            ([5.0, 1.2], [6.0, 1.2]),
+            ([6.0, 1.2], [6.0, 1.0]),
+            ([6.0, 1.0], [12.0, 1.0]),
+        ]
+        .into_iter()
+        .flat_map(|(a, b)| wall(a, b))
+        .collect()
+    }
+
+    /// The error (m) along the corridor of the second of two scans 1 m apart, predicted 2 %
+    /// short (as odometry with a distance-scale error would), with the prior's weight halving
+    /// at `half_weight_m`. The weight is 100 pairs so that its pull shows against the
+    /// noise-free jambs' hundreds of points.
+    fn along_error_after_a_short_prediction(half_weight_m: f64) -> f64 {
+        let mut params = ScanToMapParams::default();
+        params.registration.translation_prior_weight = 100.0;
+        params.registration.translation_prior_half_weight_m = half_weight_m;
+        let mut matcher = ScanToMap::<2>::new(params);
+        let seen_from = |at: &Rigid<2>| -> Vec<Point<2>> {
+            let inv = at.inverse();
+            corridor_with_a_door()
+                .iter()
+                .map(|p| inv.transform_point(p))
+                .collect()
+        };
+        let (first, truth) = (pose(4.0, 0.0, 0.0), pose(5.0, 0.0, 0.0));
+        matcher.register(&seen_from(&first), &first);
+        let r = matcher.register(&seen_from(&truth), &pose(4.98, 0.0, 0.0));
+        assert!(!r.fallback, "{r:?}");
+        r.pose.translation.x - truth.translation.x
+    }
+
+    /// With a constant weight the prediction holds the fit short of the truth along the
+    /// corridor; weighted by the step (1 m, 3.3 d½ for d½ = 0.3 m: a twelfth of the weight)
+    /// the jambs place it.
+    #[test]
+    fn a_long_steps_short_prediction_pulls_the_fit_less() {
+        let constant = along_error_after_a_short_prediction(0.0);
+        let by_step = along_error_after_a_short_prediction(0.3);
+        assert!(constant < -0.005, "{constant}");
+        assert!(
+            by_step.abs() < 0.3 * constant.abs(),
+            "{by_step} vs {constant}"
+        );
     }
 
     /// A prediction turned 0.2 rad (five retry steps) with the seed doubted at every fit
