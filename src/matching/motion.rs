@@ -57,8 +57,10 @@ pub struct PredictionConfig {
     /// `[matching.registration] translation_prior_half_weight_m` (session 10, whole table):
     /// alone it learned a scale short of the truth where ICP was held back by the constant
     /// prior (ACES −1.1 %), and worsened MIT CSAIL, ACES and edmonton-s1; once the prior's
-    /// weight falls with the step, ICP's steps are no longer pulled short and the scale it
-    /// teaches is right (MIT CSAIL +2.35 %, its odometry being 2.2 % short).
+    /// weight falls with the step, the long steps are no longer pulled short and the scale
+    /// learned is close to the truth there (MIT CSAIL +2.2 %, its odometry being 2.2 % short;
+    /// the simulations +1.7-1.9 %, theirs 2 %). With short steps a bias remains: ACES learns
+    /// −0.8 % (its odometry's path is 0.3 % short), Intel −4.1 % (0.3 % long).
     pub calibrate_forward_scale: bool,
     /// Memory of the calibration, in registered scans (exponential forgetting 1 − 1/N), so it
     /// follows slow changes (load, floor, tyre wear).
