@@ -87,19 +87,18 @@ impl<const D: usize> ScanToMap<D> {
     /// Registers `scan_sensor` (points in the sensor frame) given the predicted
     /// `T_world_sensor`; returns the chosen pose and updates the map.
     pub fn register(&mut self, scan_sensor: &[Point<D>], predicted: &Rigid<D>) -> Registered<D> {
-        if let Some(last) = &self.last_registered {
-            let moved = last.between(predicted);
-            if moved.translation.norm() < self.params.registration.min_translation_m
-                && moved.rotation_angle() < self.params.registration.min_rotation_rad
-            {
-                return Registered {
-                    pose: *predicted,
-                    icp: None,
-                    fallback: false,
-                    searched: false,
-                    seeded_by_search: false,
-                };
-            }
+        let registration = &self.params.registration;
+        if let Some(moved) = self.moved_since_last(predicted)
+            && moved.translation.norm() < registration.min_translation_m
+            && moved.rotation_angle() < registration.min_rotation_rad
+        {
+            return Registered {
+                pose: *predicted,
+                icp: None,
+                fallback: false,
+                searched: false,
+                seeded_by_search: false,
+            };
         }
         let mut source = std::mem::take(&mut self.source_buffer);
         let mut insert = std::mem::take(&mut self.insert_buffer);
@@ -256,12 +255,16 @@ impl<const D: usize> ScanToMap<D> {
             && corrects_within(predicted, result, allowed_m, allowed_rad)
     }
 
+    /// The motion from the last registered scan to `predicted` (None before the first).
+    fn moved_since_last(&self, predicted: &Rigid<D>) -> Option<Rigid<D>> {
+        self.last_registered.map(|last| last.between(predicted))
+    }
+
     /// The prediction's weight as an ICP pair, for the step from the last registered scan.
     fn translation_prior_weight(&self, predicted: &Rigid<D>) -> f64 {
         let step_m = self
-            .last_registered
-            .as_ref()
-            .map_or(0.0, |last| last.between(predicted).translation.norm());
+            .moved_since_last(predicted)
+            .map_or(0.0, |moved| moved.translation.norm());
         self.params.registration.translation_prior_weight_at(step_m)
     }
 
@@ -269,8 +272,7 @@ impl<const D: usize> ScanToMap<D> {
     /// registered scan (a trigger of 0 is off).
     fn moved_far(&self, predicted: &Rigid<D>) -> bool {
         let c = &self.params.correlative;
-        self.last_registered.as_ref().is_some_and(|last| {
-            let moved = last.between(predicted);
+        self.moved_since_last(predicted).is_some_and(|moved| {
             (c.trigger_translation_m > 0.0 && moved.translation.norm() >= c.trigger_translation_m)
                 || (c.trigger_rotation_rad > 0.0
                     && moved.rotation_angle() >= c.trigger_rotation_rad)
@@ -462,17 +464,19 @@ mod tests {
 
     /// A 6 m × 4 m room with a box in it, as points every 2 cm (world frame).
     fn room() -> Vec<Point<2>> {
-        [
+        walls(&[
             ([0.0, 0.0], [6.0, 0.0]),
             ([6.0, 0.0], [6.0, 4.0]),
             ([6.0, 4.0], [0.0, 4.0]),
             ([0.0, 4.0], [0.0, 0.0]),
             ([2.0, 1.0], [2.8, 1.0]),
             ([2.8, 1.0], [2.8, 1.5]),
-        ]
-        .into_iter()
-        .flat_map(|(a, b)| wall(a, b))
-        .collect()
+        ])
+    }
+
+    /// Wall points every 2 cm along each segment (a, b).
+    fn walls(segments: &[([f64; 2], [f64; 2])]) -> Vec<Point<2>> {
+        segments.iter().flat_map(|&(a, b)| wall(a, b)).collect()
     }
 
     /// The defaults with the correlative search also triggered by poor fits (under 60 %
@@ -489,8 +493,13 @@ mod tests {
 
     /// The room in the frame of a sensor at `at`.
     fn scan_at(at: &Rigid<2>) -> Vec<Point<2>> {
+        seen_from(&room(), at)
+    }
+
+    /// `world` points in the frame of a sensor at `at`.
+    fn seen_from(world: &[Point<2>], at: &Rigid<2>) -> Vec<Point<2>> {
         let inv = at.inverse();
-        room().iter().map(|p| inv.transform_point(p)).collect()
+        world.iter().map(|p| inv.transform_point(p)).collect()
     }
 
     /// Registers the room from (3, 2, 0), then from `truth` with the prediction `predicted`.
@@ -593,17 +602,14 @@ mod tests {
     /// A corridor 2 m wide and 12 m long whose walls only a door recess (0.2 m deep, 1 m
     /// wide) breaks: the scan measures the position along it by the recess's two jambs alone.
     fn corridor_with_a_door() -> Vec<Point<2>> {
-        [
+        walls(&[
             ([0.0, -1.0], [12.0, -1.0]),
             ([0.0, 1.0], [5.0, 1.0]),
             ([5.0, 1.0], [5.0, 1.2]),
             ([5.0, 1.2], [6.0, 1.2]),
             ([6.0, 1.2], [6.0, 1.0]),
             ([6.0, 1.0], [12.0, 1.0]),
-        ]
-        .into_iter()
-        .flat_map(|(a, b)| wall(a, b))
-        .collect()
+        ])
     }
 
     /// The error (m) along the corridor of the second of two scans 1 m apart, predicted 2 %
@@ -615,16 +621,10 @@ mod tests {
         params.registration.translation_prior_weight = 100.0;
         params.registration.translation_prior_half_weight_m = half_weight_m;
         let mut matcher = ScanToMap::<2>::new(params);
-        let seen_from = |at: &Rigid<2>| -> Vec<Point<2>> {
-            let inv = at.inverse();
-            corridor_with_a_door()
-                .iter()
-                .map(|p| inv.transform_point(p))
-                .collect()
-        };
+        let corridor = corridor_with_a_door();
         let (first, truth) = (pose(4.0, 0.0, 0.0), pose(5.0, 0.0, 0.0));
-        matcher.register(&seen_from(&first), &first);
-        let r = matcher.register(&seen_from(&truth), &pose(4.98, 0.0, 0.0));
+        matcher.register(&seen_from(&corridor, &first), &first);
+        let r = matcher.register(&seen_from(&corridor, &truth), &pose(4.98, 0.0, 0.0));
         assert!(!r.fallback, "{r:?}");
         r.pose.translation.x - truth.translation.x
     }
