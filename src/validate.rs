@@ -150,6 +150,7 @@ impl Validate for IcpParams {
         s.positive("kernel_scale_fraction", self.kernel_scale_fraction)?;
         s.non_negative("convergence_translation_m", self.convergence_translation_m)?;
         s.non_negative("convergence_rotation_rad", self.convergence_rotation_rad)?;
+        s.fraction("line_along_fraction", self.line_along_fraction)?;
         s.count("threads", self.threads, 0, 1024)
     }
 }
@@ -505,6 +506,13 @@ impl Validate for KittiConfig {
             format!("a finite number > min_range_m = {}", self.min_range_m),
         )?;
         self.registration.check(&s.sub("registration"))?;
+        // The normals come from a 2D scan's beam order; a Velodyne cloud has none.
+        Section(&s.sub("registration.icp")).require(
+            !self.registration.icp.point_to_line,
+            "point_to_line",
+            true,
+            "false (point-to-line is 2D only)",
+        )?;
         s.positive("output_map_voxel_m", self.output_map_voxel_m)?;
         self.bev.check(&s.sub("bev"))?;
         self.loop_closure.check(&s.sub("loop_closure"))
@@ -554,6 +562,26 @@ mod tests {
         let e = lc.check("loop_closure").unwrap_err().to_string();
         assert!(
             e.starts_with("[loop_closure.gate] min_inlier_fraction = 1.5"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn point_to_line_is_refused_in_3d_and_its_along_fraction_bounded() {
+        let mut kitti = KittiConfig::default();
+        kitti.registration.icp.point_to_line = true;
+        let e = kitti.check("kitti").unwrap_err().to_string();
+        assert!(
+            e.starts_with("[kitti.registration.icp] point_to_line = true"),
+            "{e}"
+        );
+        let mut p = ScanToMapParams::default();
+        p.icp.point_to_line = true;
+        assert!(p.check("matching").is_ok());
+        p.icp.line_along_fraction = 1.5;
+        let e = p.check("matching").unwrap_err().to_string();
+        assert!(
+            e.starts_with("[matching.icp] line_along_fraction = 1.5"),
             "{e}"
         );
     }

@@ -5,7 +5,7 @@
 //! measures: a direction no normal points along is not measured at all.
 
 use crate::geometry::Point;
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, SVector, Vector2};
 
 /// Beam neighbours farther apart than this (m) do not lie on one surface: no normal there.
 const MAX_NEIGHBOUR_GAP_M: f64 = 0.5;
@@ -29,15 +29,38 @@ pub fn information_fraction_along(scan_points: &[Point<2>], direction: &Vector2<
 fn normal_tensor(scan_points: &[Point<2>]) -> Matrix2<f64> {
     scan_points
         .windows(3)
-        .filter_map(|w| {
-            let chord = w[2] - w[0];
-            let length = chord.norm();
-            (length > 0.0 && length <= MAX_NEIGHBOUR_GAP_M).then(|| {
-                let normal = Vector2::new(-chord.y, chord.x) / length;
-                normal * normal.transpose()
-            })
-        })
+        .filter_map(|w| chord_normal(&w[0], &w[2]))
+        .map(|normal| normal * normal.transpose())
         .fold(Matrix2::zeros(), |sum, nn| sum + nn)
+}
+
+/// The unit normal of the surface through a point whose beam neighbours are `before` and
+/// `after`: perpendicular to the chord between them (None when they coincide or are more
+/// than [`MAX_NEIGHBOUR_GAP_M`] apart, so not on one surface).
+pub fn chord_normal(before: &Point<2>, after: &Point<2>) -> Option<Vector2<f64>> {
+    let chord = after - before;
+    let length = chord.norm();
+    (length > 0.0 && length <= MAX_NEIGHBOUR_GAP_M)
+        .then(|| Vector2::new(-chord.y, chord.x) / length)
+}
+
+/// [`chord_normal`] of every point of a scan ordered along its beams, in the points'
+/// dimension (the first two axes; zero where there is none, and at both ends).
+pub fn beam_normals<const D: usize>(
+    scan_points: &[Point<D>],
+) -> impl Iterator<Item = SVector<f64, D>> + '_ {
+    let planar = |p: &Point<D>| Vector2::new(p[0], p[1]);
+    (0..scan_points.len()).map(move |i| {
+        let mut normal = SVector::<f64, D>::zeros();
+        if i > 0
+            && let Some(next) = scan_points.get(i + 1)
+            && let Some(n) = chord_normal(&planar(&scan_points[i - 1]), &planar(next))
+        {
+            normal[0] = n.x;
+            normal[1] = n.y;
+        }
+        normal
+    })
 }
 
 #[cfg(test)]
@@ -89,5 +112,31 @@ mod tests {
         let scan: Vec<Point<2>> = (0..10).map(|k| Vector2::new(k as f64, 0.0)).collect();
         assert_eq!(information_fraction_along(&scan, &Vector2::x()), 0.0);
         assert_eq!(information_fraction_along(&[], &Vector2::x()), 0.0);
+    }
+
+    #[test]
+    fn beam_normals_are_unit_and_perpendicular_to_the_wall_and_absent_across_gaps() {
+        // A wall along x, then a 2 m gap, then a wall along y.
+        let mut scan = wall([0.0, 1.0], [1.0, 1.0], 0.05);
+        scan.extend(wall([3.0, 1.0], [3.0, 2.0], 0.05));
+        let normals: Vec<Vector2<f64>> = beam_normals(&scan).collect();
+        let first_wall = 21;
+        for (i, n) in normals.iter().enumerate() {
+            let ends = i == 0 || i == scan.len() - 1;
+            let at_gap = i == first_wall - 1 || i == first_wall;
+            if ends || at_gap {
+                assert_eq!(*n, Vector2::zeros(), "point {i}");
+            } else if i < first_wall {
+                assert!(
+                    (n.x.abs(), (n.y.abs() - 1.0).abs()) < (1e-12, 1e-12),
+                    "{i}: {n}"
+                );
+            } else {
+                assert!(
+                    (n.y.abs(), (n.x.abs() - 1.0).abs()) < (1e-12, 1e-12),
+                    "{i}: {n}"
+                );
+            }
+        }
     }
 }

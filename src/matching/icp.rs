@@ -145,6 +145,22 @@ pub struct IcpParams {
     /// target distances since its last search. Same correspondences, far fewer searches once
     /// the updates get small (needs a target with [`NearestNeighbours::nearest_with_margin`]).
     pub reuse_correspondences: bool,
+    /// 2D: each pair pulls only across the scan's surface at its source point (normal from
+    /// the point's beam neighbours): the Kabsch target is the nearest map point slid along
+    /// that wall to the source point, so Kabsch converges to the point-to-line optimum and
+    /// a wall no longer drags the scan along itself onto its 5 cm map samples. Points
+    /// without a normal (isolated returns) pair point-to-point. Off by default: measured
+    /// with scripts/bench_perturbed.sh (the whole table under three perturbations of
+    /// unrelated parameters, session 11), ACES relations 0.0439 → 0.0421 m in all four
+    /// runs, MIT CSAIL 0.52 → 0.40 m on average (0.22-0.83 m), seattle better on every
+    /// seed, but edmonton 0.62 / 0.43 / 0.40 → 0.70 / 0.78 / 0.51 m and the simulations'
+    /// mean 0.194 → 0.220 m.
+    pub point_to_line: bool,
+    /// With `point_to_line`, the fraction of a pair's offset along the wall that still
+    /// pulls (0 = pure point-to-line, 1 = point-to-point). Measured at 0.1 and 0.3 (two
+    /// runs each): neither gains on the whole table (at 0.3 the simulations' mean 0.189 m
+    /// against 0.193, but MIT CSAIL 0.83 m against 0.59).
+    pub line_along_fraction: f64,
 }
 
 impl Default for IcpParams {
@@ -159,6 +175,8 @@ impl Default for IcpParams {
             parallel_chunk_points: 0,
             threads: 0,
             reuse_correspondences: false,
+            point_to_line: false,
+            line_along_fraction: 0.0,
         }
     }
 }
@@ -274,6 +292,20 @@ pub fn align_with_prior<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>
     prior: Option<&TranslationPrior<D>>,
     params: &IcpParams,
 ) -> IcpResult<D> {
+    align_with_prior_normals(source, None, target, initial, prior, params)
+}
+
+/// [`align_with_prior`] with the source points' unit normals (a zero vector: no normal,
+/// that point pairs point-to-point), used when `params.point_to_line`.
+pub fn align_with_prior_normals<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>(
+    source: &[Point<D>],
+    source_normals: Option<&[nalgebra::SVector<f64, D>]>,
+    target: &T,
+    initial: &Rigid<D>,
+    prior: Option<&TranslationPrior<D>>,
+    params: &IcpParams,
+) -> IcpResult<D> {
+    let normals = source_normals.filter(|n| params.point_to_line && n.len() == source.len());
     let max_d2 = params.max_correspondence_m * params.max_correspondence_m;
     let kernel_scale = params.max_correspondence_m * params.kernel_scale_fraction;
     let fill_step_m = REUSE_FILL_STEP_FRACTION * params.max_correspondence_m;
@@ -292,15 +324,21 @@ pub fn align_with_prior<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>
             &mut cache,
             params,
             KabschSums::<D>::merge,
-            |chunk, cache| {
+            |start, chunk, cache| {
                 let mut sums = KabschSums::<D>::default();
                 let mut cache = cache.iter_mut();
-                for s in chunk {
+                for (k, s) in chunk.iter().enumerate() {
                     let p = transform.transform_point(s);
                     if let Some((t, d2)) = correspondence(target, &p, cache.next(), fill_step_m)
                         && d2 <= max_d2
                     {
-                        sums.add(&p, &t, params.kernel.weight(d2.sqrt(), kernel_scale));
+                        let normal = normals
+                            .map(|n| n[start + k])
+                            .filter(|n| n.norm_squared() > 0.0)
+                            .map(|n| transform.rotation * n);
+                        let (paired, residual_m) =
+                            pair_target(&p, &t, normal.as_ref(), d2, params.line_along_fraction);
+                        sums.add(&p, &paired, params.kernel.weight(residual_m, kernel_scale));
                     }
                 }
                 sums
@@ -331,7 +369,7 @@ pub fn align_with_prior<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>
             a.0 += b.0;
             a.1 += b.1;
         },
-        |chunk, cache| {
+        |_, chunk, cache| {
             let (mut inliers, mut sse) = (0, 0.0);
             let mut cache = cache.iter_mut();
             for s in chunk {
@@ -364,6 +402,31 @@ pub fn align_with_prior<const D: usize, T: NearestNeighbours<D> + Sync + ?Sized>
     }
 }
 
+/// The Kabsch target for source point `p` (in the target frame) and its nearest target point
+/// `nearest` at squared distance `d2` (m²), and the residual (m) its weight is taken from.
+/// With the source surface's unit `normal` (in the target frame) the target is `nearest`
+/// slid along that surface to `p`, so the pair pulls only across it (the point-to-line
+/// residual): Kabsch's fixed point is then the point-to-line optimum (the pairs' forces
+/// and torques cancel exactly where the point-to-line normal equations hold).
+#[inline]
+fn pair_target<const D: usize>(
+    p: &Point<D>,
+    nearest: &Point<D>,
+    normal: Option<&nalgebra::SVector<f64, D>>,
+    d2: f64,
+    along_fraction: f64,
+) -> (Point<D>, f64) {
+    match normal {
+        Some(n) => {
+            let offset = p - nearest;
+            let across = n * offset.dot(n);
+            let residual = across + (offset - across) * along_fraction;
+            (p - residual, residual.norm())
+        }
+        None => (*nearest, d2.sqrt()),
+    }
+}
+
 /// One chunk of work: its index, its source points and their per-point state.
 type Chunk<'a, const D: usize, S> = (usize, &'a [Point<D>], &'a mut [S]);
 
@@ -376,11 +439,11 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
     state: &mut [S],
     params: &IcpParams,
     merge: impl Fn(&mut R, &R),
-    work: impl Fn(&[Point<D>], &mut [S]) -> R + Sync,
+    work: impl Fn(usize, &[Point<D>], &mut [S]) -> R + Sync,
 ) -> R {
     let chunk_points = params.parallel_chunk_points;
     if chunk_points == 0 || source.len() <= chunk_points {
-        return work(source, state);
+        return work(0, source, state);
     }
     let source_chunks = source.chunks(chunk_points);
     let n_chunks = source_chunks.len();
@@ -403,7 +466,7 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
     let run = move |share: Vec<Chunk<'_, D, S>>| -> Vec<(usize, R)> {
         share
             .into_iter()
-            .map(|(i, points, state)| (i, work(points, state)))
+            .map(|(i, points, state)| (i, work(i * chunk_points, points, state)))
             .collect()
     };
     let mut results: Vec<Option<R>> = (0..n_chunks).map(|_| None).collect();
@@ -554,5 +617,86 @@ mod tests {
         assert_eq!((a.iterations, a.inliers), (b.iterations, b.inliers));
         assert!((a.transform.translation - b.transform.translation).norm() < 1e-12);
         assert!((a.transform.yaw() - b.transform.yaw()).abs() < 1e-12);
+    }
+
+    /// Points every `step_m` from a to b.
+    fn along(a: [f64; 2], b: [f64; 2], step_m: f64) -> Vec<Point<2>> {
+        crate::geometry::points_along(a, b, step_m)
+    }
+
+    fn point_to_line() -> IcpParams {
+        IcpParams {
+            point_to_line: true,
+            ..IcpParams::default()
+        }
+    }
+
+    #[test]
+    fn a_lines_pairs_pull_across_it_only() {
+        // One straight wall along x sampled every 10 cm; the source sees it 3 cm off across
+        // it and 7 cm off along it, more than half the sample spacing.
+        let wall = along([-5.0, 1.0], [5.0, 1.0], 0.1);
+        let target = KdTarget::new(wall.clone());
+        let offset = Rigid2::from_xy_yaw(0.07, 0.03, 0.0);
+        let source = offset.inverse().transform_points(&wall);
+        let normals = vec![nalgebra::Vector2::new(0.0, 1.0); source.len()];
+        let fit = align_with_prior_normals(
+            &source,
+            Some(&normals),
+            &target,
+            &Rigid2::identity(),
+            None,
+            &point_to_line(),
+        );
+        // Across: recovered exactly. Along: a line does not measure it, so the fit stays at
+        // the seed.
+        let t = fit.transform.translation;
+        assert!((t.y - 0.03).abs() < 1e-9, "{t:?}");
+        assert!(t.x.abs() < 1e-9, "{t:?}");
+        assert!(fit.transform.yaw().abs() < 1e-9);
+        // Point-to-point pairs each source point with its nearest sample, 3 cm the other
+        // way, and slides the scan there: 10 cm from the truth, from the sampling alone.
+        let slid = align(&source, &target, &Rigid2::identity(), &IcpParams::default());
+        assert!(
+            (slid.transform.translation.x + 0.03).abs() < 0.005,
+            "{slid:?}"
+        );
+    }
+
+    #[test]
+    fn point_to_line_is_not_held_back_by_the_wall_samples() {
+        // A 6 m × 4 m room walked around counter-clockwise every 5 cm (scan order: each
+        // point's neighbours lie on its wall), seen from a pose 15 cm, 10 cm and 3° off.
+        let corners = [[0.0, 0.0], [6.0, 0.0], [6.0, 4.0], [0.0, 4.0], [0.0, 0.0]];
+        let room: Vec<Point<2>> = corners
+            .windows(2)
+            .flat_map(|w| along(w[0], w[1], 0.05))
+            .collect();
+        let target = KdTarget::new(room.clone());
+        let truth = Rigid2::from_xy_yaw(0.15, -0.1, 0.05);
+        let source = truth.inverse().transform_points(&room);
+        let normals: Vec<_> = crate::matching::degeneracy::beam_normals(&source).collect();
+        let params = IcpParams {
+            max_iterations: 200,
+            convergence_translation_m: 1e-7,
+            convergence_rotation_rad: 1e-7,
+            ..point_to_line()
+        };
+        let line = align_with_prior_normals(
+            &source,
+            Some(&normals),
+            &target,
+            &Rigid2::identity(),
+            None,
+            &params,
+        );
+        let error = truth.between(&line.transform);
+        assert!(error.translation.norm() < 1e-5, "{line:?}");
+        assert!(error.rotation_angle() < 1e-6, "{line:?}");
+        // Point-to-point stops where the pull of the walls across is balanced by the pairs
+        // along them, each point held by the nearest 5 cm sample: centimetres short.
+        let point = align(&source, &target, &Rigid2::identity(), &params);
+        let error = truth.between(&point.transform);
+        assert!(error.translation.norm() > 0.01, "{point:?}");
     }
 }

@@ -5,9 +5,11 @@
 use crate::geometry::{Point, Rigid};
 use crate::matching::adaptive::AdaptiveThreshold;
 use crate::matching::correlative::{self, pose2_of, yaw_rotation};
+use crate::matching::degeneracy;
 use crate::matching::grid::GridTooLarge;
 use crate::matching::icp::{
     IcpParams, IcpResult, NearestNeighbours, TranslationPrior, align_with_prior,
+    align_with_prior_normals,
 };
 use crate::matching::local_map::{LocalMap, LocalMapIndex};
 pub use crate::matching::params::ScanToMapParams;
@@ -38,6 +40,9 @@ pub struct ScanToMap<const D: usize> {
     /// Reused per scan so the loop does not allocate hash tables and point buffers.
     downsampler: VoxelDownsampler<D>,
     source_buffer: Vec<Point<D>>,
+    /// Unit surface normals of the current ICP source, one per point (zero: none), when
+    /// `[matching.icp] point_to_line` (2D).
+    source_normals: Vec<nalgebra::SVector<f64, D>>,
     insert_buffer: Vec<Point<D>>,
 }
 
@@ -58,6 +63,7 @@ impl<const D: usize> ScanToMap<D> {
             last_registered: None,
             downsampler: VoxelDownsampler::default(),
             source_buffer: Vec::new(),
+            source_normals: Vec::new(),
             insert_buffer: Vec::new(),
         }
     }
@@ -112,6 +118,11 @@ impl<const D: usize> ScanToMap<D> {
         } else {
             self.downsampler
                 .downsample_into(scan_sensor, voxels.scan_voxel_m, &mut source);
+        }
+        self.source_normals.clear();
+        if D == 2 && self.params.icp.point_to_line {
+            self.source_normals
+                .extend(degeneracy::beam_normals(&source));
         }
         let first_scan = Registered {
             pose: *predicted,
@@ -373,8 +384,9 @@ impl<const D: usize> ScanToMap<D> {
             max_correspondence_m: refine_threshold_m,
             ..*icp_params
         };
-        let refined = align_with_prior(
+        let refined = align_with_prior_normals(
             source,
+            self.normals_for(source),
             target,
             &result.transform,
             Some(prior),
@@ -399,15 +411,35 @@ impl<const D: usize> ScanToMap<D> {
     ) -> IcpResult<D> {
         let stride = self.params.registration.sparse_stage_stride;
         if stride <= 1 || source.len() < 64 * stride {
-            return align_with_prior(source, target, seed, Some(prior), icp_params);
+            return align_with_prior_normals(
+                source,
+                self.normals_for(source),
+                target,
+                seed,
+                Some(prior),
+                icp_params,
+            );
         }
         let sparse: Vec<Point<D>> = source.iter().step_by(stride).copied().collect();
         let coarse = align_with_prior(&sparse, target, seed, Some(prior), icp_params);
-        let full = align_with_prior(source, target, &coarse.transform, Some(prior), icp_params);
+        let full = align_with_prior_normals(
+            source,
+            self.normals_for(source),
+            target,
+            &coarse.transform,
+            Some(prior),
+            icp_params,
+        );
         IcpResult {
             iterations: coarse.iterations + full.iterations,
             ..full
         }
+    }
+
+    /// The current source's normals when `source` is that source (not a sparse subset).
+    fn normals_for(&self, source: &[Point<D>]) -> Option<&[nalgebra::SVector<f64, D>]> {
+        (!self.source_normals.is_empty() && self.source_normals.len() == source.len())
+            .then_some(self.source_normals.as_slice())
     }
 
     /// Feeds the adaptive gate with how far the prediction was off (call once per scan, after
@@ -540,6 +572,22 @@ mod tests {
         let error = truth.between(&r.pose);
         assert!(error.translation.norm() < 0.02, "{error:?}");
         assert!(error.rotation_angle() < 0.01, "{error:?}");
+    }
+
+    #[test]
+    fn point_to_line_registers_a_room_scan_from_an_offset_prediction() {
+        let truth = pose(3.4, 2.3, 0.1);
+        let predicted = truth.compose(&pose(0.08, -0.06, 0.03));
+        let mut params = ScanToMapParams::default();
+        params.icp.point_to_line = true;
+        let line = second_scan(params, &truth, &predicted);
+        let error = truth.between(&line.pose);
+        assert!(!line.fallback, "{line:?}");
+        assert!(error.translation.norm() < 0.01, "{error:?}");
+        assert!(error.rotation_angle() < 0.005, "{error:?}");
+        // The option reaches the fit: point-to-point ends elsewhere.
+        let point = second_scan(ScanToMapParams::default(), &truth, &predicted);
+        assert_ne!(line.pose, point.pose);
     }
 
     #[test]

@@ -118,6 +118,9 @@ impl Default for KittiConfig {
                     threads: 1,
                     // Exact: a search is skipped only when its answer cannot have changed.
                     reuse_correspondences: true,
+                    // 2D only (normals from the beam order).
+                    point_to_line: false,
+                    line_along_fraction: 0.0,
                 },
             },
             output_map_voxel_m: 0.5,
