@@ -150,15 +150,14 @@ pub struct IcpParams {
     /// that wall to the source point, so Kabsch converges to the point-to-line optimum and
     /// a wall no longer drags the scan along itself onto its 5 cm map samples. Points
     /// without a normal (isolated returns) pair point-to-point. Off by default: measured
-    /// with scripts/bench_perturbed.sh (the whole table under three perturbations of
-    /// unrelated parameters, session 11), ACES relations 0.0439 → 0.0421 m in all four
-    /// runs, MIT CSAIL 0.52 → 0.40 m on average (0.22-0.83 m), seattle better on every
-    /// seed, but edmonton 0.62 / 0.43 / 0.40 → 0.70 / 0.78 / 0.51 m and the simulations'
-    /// mean 0.194 → 0.220 m.
+    /// with scripts/bench_perturbed.sh (session 11), the raw logs gain (ACES relations
+    /// 0.0439 → 0.0425 m on average, MIT CSAIL 0.52 → 0.43 m) but the simulations do not
+    /// (seeds 4-6: mean 0.172 → 0.227 m, edmonton worse on every seed, belgioioso-s4 0.11 →
+    /// 0.76 m).
     pub point_to_line: bool,
     /// With `point_to_line`, the fraction of a pair's offset along the wall that still
     /// pulls (0 = pure point-to-line, 1 = point-to-point). Measured at 0.1 and 0.3 (two
-    /// runs each): neither gains on the whole table (at 0.3 the simulations' mean 0.189 m
+    /// runs each, the first version of the normals): neither gains on the whole table (at 0.3 the simulations' mean 0.189 m
     /// against 0.193, but MIT CSAIL 0.83 m against 0.59).
     pub line_along_fraction: f64,
 }
