@@ -157,8 +157,8 @@ pub struct IcpParams {
     pub point_to_line: bool,
     /// With `point_to_line`, the fraction of a pair's offset along the wall that still
     /// pulls (0 = pure point-to-line, 1 = point-to-point). Measured at 0.1 and 0.3 (two
-    /// runs each, the first version of the normals): neither gains on the whole table (at 0.3 the simulations' mean 0.189 m
-    /// against 0.193, but MIT CSAIL 0.83 m against 0.59).
+    /// runs each, the first version of the normals): neither gains on the whole table (at
+    /// 0.3 the simulations' mean 0.189 m against 0.193, but MIT CSAIL 0.83 m against 0.59).
     pub line_along_fraction: f64,
 }
 

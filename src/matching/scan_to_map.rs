@@ -386,7 +386,7 @@ impl<const D: usize> ScanToMap<D> {
         };
         let refined = align_with_prior_normals(
             source,
-            self.normals_for(source),
+            self.normals(),
             target,
             &result.transform,
             Some(prior),
@@ -413,7 +413,7 @@ impl<const D: usize> ScanToMap<D> {
         if stride <= 1 || source.len() < 64 * stride {
             return align_with_prior_normals(
                 source,
-                self.normals_for(source),
+                self.normals(),
                 target,
                 seed,
                 Some(prior),
@@ -424,7 +424,7 @@ impl<const D: usize> ScanToMap<D> {
         let coarse = align_with_prior(&sparse, target, seed, Some(prior), icp_params);
         let full = align_with_prior_normals(
             source,
-            self.normals_for(source),
+            self.normals(),
             target,
             &coarse.transform,
             Some(prior),
@@ -436,10 +436,11 @@ impl<const D: usize> ScanToMap<D> {
         }
     }
 
-    /// The current source's normals when `source` is that source (not a sparse subset).
-    fn normals_for(&self, source: &[Point<D>]) -> Option<&[nalgebra::SVector<f64, D>]> {
-        (!self.source_normals.is_empty() && self.source_normals.len() == source.len())
-            .then_some(self.source_normals.as_slice())
+    /// The current source's normals, if computed (`point_to_line`). Only the whole source
+    /// (never a sparse subset) is passed with them, and [`align_with_prior_normals`] ignores
+    /// normals of another length.
+    fn normals(&self) -> Option<&[nalgebra::SVector<f64, D>]> {
+        (!self.source_normals.is_empty()).then_some(self.source_normals.as_slice())
     }
 
     /// Feeds the adaptive gate with how far the prediction was off (call once per scan, after
