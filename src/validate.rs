@@ -233,7 +233,8 @@ impl Validate for RetryParams {
         s.fraction("inlier_fraction", self.inlier_fraction)?;
         s.angle("yaw_step_rad", self.yaw_step_rad)?;
         // Each step costs two more ICP runs per doubted scan.
-        s.count("yaw_steps", self.yaw_steps, 0, 100)
+        s.count("yaw_steps", self.yaw_steps, 0, 100)?;
+        s.non_negative("gate_m", self.gate_m)
     }
 }
 
@@ -539,6 +540,10 @@ mod tests {
             e,
             "[matching.voxels] scan_voxel_m = NaN: must be a finite number > 0"
         );
+        let mut params = ScanToMapParams::default();
+        params.retry.gate_m = -1.0;
+        let e = params.check("matching").unwrap_err().to_string();
+        assert!(e.starts_with("[matching.retry] gate_m = -1"), "{e}");
         let mut params = ScanToMapParams::default();
         params.retry.yaw_steps = 101;
         let e = params.check("kitti.registration").unwrap_err().to_string();

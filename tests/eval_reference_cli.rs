@@ -92,7 +92,10 @@ fn csail_corrected_log_with_absolute_stamps_scores_the_run() {
     // MIT CSAIL's corrected stamps are `1.13486e+09` for hundreds of scans: only the ranges
     // can find the raw scans.
     let ate = cli_equals_library("mit-csail.clf.bz2", "csail-corrected.log.gz", 406);
-    assert!(ate.is_finite() && ate < 5.0, "{ate}");
+    // The defaults' optimised trajectory: 0.167 m (0.167-0.225 m under 0.2-2 % perturbations
+    // of unrelated parameters, scripts/bench_perturbed.sh); 0.467 m before the retries'
+    // gate was capped (`[matching.retry] gate_m`). Issue #13 asks for 0.15 m.
+    assert!(ate < 0.3, "optimised MIT CSAIL {ate} m from GMapping");
 }
 
 #[test]

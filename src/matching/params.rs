@@ -258,6 +258,19 @@ pub struct RetryParams {
     /// exhaustive (runs minutes apart on the shared machine) and the other corrupted-odometry
     /// logs kept their accuracy or gained, but MIT CSAIL broke (ATE 0.44 → 5.3 m).
     pub greedy: bool,
+    /// The retries' correspondence gate is capped at this (m), and a capped fit from the
+    /// prediction itself is tried too (0 = retry with the adaptive gate). The adaptive gate
+    /// grows with the prediction's error (MIT CSAIL: 3-4 m, its odometry's yaw errors seen
+    /// at 20 m range), and ICP's kernel is a third of it, so far pairs of the wrong wall
+    /// keep nearly full weight: at a doorway they pull the fit into a wrong basin, from
+    /// every yaw seed alike (MIT CSAIL scan 384: 0.09 rad short of where the scan fits its
+    /// predecessor). The capped fits see only nearby walls; the fit with the most inliers
+    /// still wins. 1 m by default (session 12, scripts/bench_perturbed.sh, per-log means
+    /// over four runs of the raw logs and three of each simulation, seeds 1-6): MIT CSAIL
+    /// 0.52 → 0.21 m, Intel and ACES unchanged (ACES relations 0.0439 → 0.0440 m), the
+    /// simulations' mean 0.188 → 0.187 m (orebro 0.151 → 0.160, edmonton 0.480 → 0.469 m
+    /// over its six seeds); 1.5 m: MIT CSAIL 0.22 m, simulations 0.192 m.
+    pub gate_m: f64,
 }
 
 impl Default for RetryParams {
@@ -267,6 +280,7 @@ impl Default for RetryParams {
             yaw_step_rad: 0.04,
             greedy: false,
             yaw_steps: 3,
+            gate_m: 1.0,
         }
     }
 }

@@ -325,7 +325,9 @@ impl<const D: usize> ScanToMap<D> {
             .then_some(candidate)
     }
 
-    /// ICP again from seeds turned by ±k·`retry.yaw_step_rad`; the fit with the most inliers.
+    /// ICP again from seeds turned by ±k·`retry.yaw_step_rad` (and, with `retry.gate_m`
+    /// below the adaptive gate, from the prediction), all under the retry gate; the fit
+    /// with the most inliers.
     fn retry_yaw_seeds<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
@@ -336,9 +338,24 @@ impl<const D: usize> ScanToMap<D> {
         mut result: IcpResult<D>,
     ) -> IcpResult<D> {
         let retry = &self.params.retry;
+        let capped = retry.gate_m > 0.0 && retry.gate_m < icp_params.max_correspondence_m;
+        let retry_params = IcpParams {
+            max_correspondence_m: if capped {
+                retry.gate_m
+            } else {
+                icp_params.max_correspondence_m
+            },
+            ..*icp_params
+        };
+        if capped {
+            let candidate = self.align_from(source, target, predicted, prior, &retry_params);
+            if candidate.inlier_fraction > result.inlier_fraction {
+                result = candidate;
+            }
+        }
         let from_yaw = |k: usize, sign: f64| {
             let seed = predicted.compose(&yaw_rotation(sign * k as f64 * retry.yaw_step_rad));
-            self.align_from(source, target, &seed, prior, icp_params)
+            self.align_from(source, target, &seed, prior, &retry_params)
         };
         // Greedy: ±1 step first; exhaustive: every step on both sides.
         let both_sides_steps = if retry.greedy { 1 } else { retry.yaw_steps };
@@ -689,6 +706,42 @@ mod tests {
         assert!(
             by_step.abs() < 0.3 * constant.abs(),
             "{by_step} vs {constant}"
+        );
+    }
+
+    /// The error (m, rad) of the room's second scan from a prediction 5 cm and 0.03 rad off,
+    /// the scan also seeing a wall beyond the room (through a door) that the map does not
+    /// hold yet, with the first stage's gate at 4 m (the adaptive gate of a log with poor
+    /// odometry) and the retries' gate capped at `retry_gate_m`.
+    fn error_past_a_door(retry_gate_m: f64) -> (f64, f64) {
+        let mut params = ScanToMapParams::default();
+        params.gate.initial_threshold_m = 4.0;
+        params.retry.gate_m = retry_gate_m;
+        let truth = pose(3.4, 2.3, 0.1);
+        let predicted = truth.compose(&pose(0.05, 0.0, 0.03));
+        let mut matcher = ScanToMap::<2>::new(params);
+        let first = pose(3.0, 2.0, 0.0);
+        matcher.register(&scan_at(&first), &first);
+        let mut world = room();
+        world.extend(wall([7.5, 0.0], [7.5, 4.0]));
+        let r = matcher.register(&seen_from(&world, &truth), &predicted);
+        assert!(!r.fallback, "{r:?}");
+        let error = truth.between(&r.pose);
+        (error.translation.norm(), error.rotation_angle())
+    }
+
+    /// The wall beyond's returns pair with the room's wall 1.5 m away and keep weight under
+    /// the wide fit's 1.33 m kernel: that fit and its wide yaw retries settle 12 cm off the
+    /// truth (half the scan within 0.1 m). Capped at 1 m, the retry from the prediction
+    /// never pairs them.
+    #[test]
+    fn capped_retries_are_not_pulled_by_walls_the_map_lacks() {
+        let (wide_m, _) = error_past_a_door(0.0);
+        let (capped_m, capped_rad) = error_past_a_door(1.0);
+        assert!(wide_m > 0.1, "{wide_m}");
+        assert!(
+            capped_m < 0.02 && capped_rad < 0.003,
+            "{capped_m} {capped_rad}"
         );
     }
 

@@ -81,6 +81,7 @@ impl Default for KittiConfig {
                     yaw_step_rad: 0.04,
                     yaw_steps: 3,
                     greedy: false,
+                    gate_m: 0.0,
                 },
                 // The correlative search is 2D only.
                 correlative: CorrelativeParams {
