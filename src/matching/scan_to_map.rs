@@ -338,16 +338,17 @@ impl<const D: usize> ScanToMap<D> {
         mut result: IcpResult<D>,
     ) -> IcpResult<D> {
         let retry = &self.params.retry;
-        let capped = retry.gate_m > 0.0 && retry.gate_m < icp_params.max_correspondence_m;
+        let adaptive_gate_m = icp_params.max_correspondence_m;
         let retry_params = IcpParams {
-            max_correspondence_m: if capped {
-                retry.gate_m
+            max_correspondence_m: if retry.gate_m > 0.0 {
+                adaptive_gate_m.min(retry.gate_m)
             } else {
-                icp_params.max_correspondence_m
+                adaptive_gate_m
             },
             ..*icp_params
         };
-        if capped {
+        // Where the cap binds, the prediction itself is fitted again under it.
+        if retry_params.max_correspondence_m < adaptive_gate_m {
             let candidate = self.align_from(source, target, predicted, prior, &retry_params);
             if candidate.inlier_fraction > result.inlier_fraction {
                 result = candidate;
