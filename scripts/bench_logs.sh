@@ -15,7 +15,10 @@
 # Usage: scripts/bench_logs.sh [WORK_DIR]   (data: $GRIDSLAM_DATA or ../shared/datasets;
 #        SEEDS="1 2 3" and LOGS="intel aces ..." narrow the set; GRIDSLAM_BIN=PATH runs that
 #        binary instead of building this tree; GRIDSLAM_CONFIG=FILE passes --config FILE to every
-#        run; a given WORK_DIR is kept)
+#        run; SIM_FLAGS="..." passes more flags to `gridslam simulate`, e.g. every corruption
+#        at 0 for the scan matcher's error alone: SIM_FLAGS="--turn-scale 1 --distance-scale 1
+#        --curvature-per-m 0 --distance-noise-per-m 0 --turn-noise-per-rad 0
+#        --turn-noise-per-m 0"; a given WORK_DIR is kept)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data=${GRIDSLAM_DATA:-../shared/datasets}
@@ -93,7 +96,8 @@ for log in $logs; do
     *)
       for seed in $seeds; do
         sim=$work/sim-$log-$seed
-        "$bin" simulate --from-log "$ref_dir/$log-corrected.log.gz" --out "$sim" --seed "$seed" > /dev/null
+        "$bin" simulate --from-log "$ref_dir/$log-corrected.log.gz" --out "$sim" --seed "$seed" \
+          ${SIM_FLAGS:-} > /dev/null
         run_one "$log-s$seed" "$sim/log.clf" "$sim/groundtruth.tum"
       done
       ;;
