@@ -63,7 +63,8 @@ impl<const D: usize> LocalMap<D> {
     pub fn new(params: &ScanToMapParams) -> Self {
         let v = &params.voxels;
         let map = VoxelMap::new(v.map_voxel_m, v.max_points_per_voxel)
-            .with_min_point_spacing(v.map_min_point_spacing_m);
+            .with_min_point_spacing(v.map_min_point_spacing_m)
+            .with_max_age(v.max_age_keyframes as u64);
         let upkeep = Upkeep {
             local_map_radius_m: v.local_map_radius_m,
             full_rebuild_keyframes: params.keyframes.full_rebuild_keyframes.max(1),
@@ -231,8 +232,7 @@ impl<const D: usize> LocalMapIndex<D> for KdTreeIndex<D> {
                 });
             }
             _ => {
-                self.map
-                    .remove_far(sensor_world, self.upkeep.local_map_radius_m);
+                self.map.prune(sensor_world, self.upkeep.local_map_radius_m);
                 self.upkeep.keyframes_since_rebuild = 0;
                 self.recent_points.clear();
                 self.target = Some(TwoTierTarget {
@@ -264,8 +264,7 @@ impl<const D: usize> LocalMapIndex<D> for VoxelNeighbourhoodIndex<D> {
 
     fn insert_keyframe(&mut self, points_world: &[Point<D>], sensor_world: &Point<D>) {
         self.map.add_points(points_world);
-        self.map
-            .remove_far(sensor_world, self.upkeep.local_map_radius_m);
+        self.map.prune(sensor_world, self.upkeep.local_map_radius_m);
     }
 
     fn target(&self) -> Option<&Self::Target> {
@@ -296,9 +295,7 @@ impl<const D: usize> LocalMapIndex<D> for DenseGridIndex<D> {
         self.map.add_points_into(points_world, Some(&mut kept));
         self.grid.extend(&kept);
         if self.upkeep.full_rebuild_due()
-            && self
-                .map
-                .remove_far(sensor_world, self.upkeep.local_map_radius_m)
+            && self.map.prune(sensor_world, self.upkeep.local_map_radius_m)
         {
             self.grid.clear();
             self.grid.extend(&self.map.points());

@@ -72,6 +72,17 @@ pub struct VoxelParams {
     /// A point closer than this (m) to one already in its map voxel is not added; 0 = off
     /// (KISS-ICP uses √(map_voxel_m² / max_points_per_voxel)).
     pub map_min_point_spacing_m: f64,
+    /// Map voxels first filled more than this many keyframes ago are dropped at the next
+    /// upkeep (0 = never; a place seen again refills them). Back in a place mapped long ago,
+    /// a scan is then registered to the recent pass only, and the loop closing ties the two
+    /// passes together: with both in the map, 0.1 rad apart, single scans were registered to
+    /// one or the other (MIT CSAIL, scans 1888-1922). Off by default: at 200, measured with
+    /// scripts/bench_perturbed.sh (session 13), MIT CSAIL 0.206 → 0.159 m, Intel 0.074 →
+    /// 0.060 m, ACES relations 0.0440 → 0.0431 m, simulations 0.184 → 0.189 m (belgioioso
+    /// worse), but on the Intel ROS 1 bag (the same log written as a bag) 2.07 m where the
+    /// CARMEN log gave 0.058 m, and at 100 the CARMEN log 0.438 m: the front-end then rests
+    /// on the loop closing alone.
+    pub max_age_keyframes: usize,
 }
 
 impl Default for VoxelParams {
@@ -84,6 +95,7 @@ impl Default for VoxelParams {
             insert_voxel_fraction: 1.0,
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
+            max_age_keyframes: 0,
         }
     }
 }

@@ -154,7 +154,8 @@ impl<const D: usize> VoxelFilter<D> {
 }
 
 /// A local map: at most `max_points_per_voxel` points per voxel, pruned to a radius around the
-/// sensor. Points are kept in voxel-insertion order so the map is reproducible bit for bit.
+/// sensor and, optionally, to the voxels filled by the last few insertions. Points are kept in
+/// voxel-insertion order so the map is reproducible bit for bit.
 #[derive(Clone, Debug)]
 pub struct VoxelMap<const D: usize> {
     pub voxel_m: f64,
@@ -162,11 +163,18 @@ pub struct VoxelMap<const D: usize> {
     /// A point closer than this (m) to a point already in its voxel is not added (KISS-ICP ≥ 1.0
     /// uses √(voxel² / max_points_per_voxel) so a voxel's points spread over it); 0 = off.
     pub min_point_spacing_m: f64,
+    /// [`VoxelMap::prune`] also drops voxels first filled more than this many insertions
+    /// ([`VoxelMap::add_points`] calls, one per keyframe) before the latest; 0 = never.
+    pub max_age_insertions: u64,
     /// Voxel key → index into `cells`.
     index: HashMap<VoxelKey<D>, usize, FixedState>,
     /// Voxels in first-insertion order, each with its points: iterating the map needs no
     /// hashing (it is flattened for every kd-tree rebuild).
     cells: Vec<(VoxelKey<D>, Vec<Point<D>>)>,
+    /// Per cell (same order): the insertion that created it (1 = the first).
+    created_at: Vec<u64>,
+    /// Insertions so far.
+    insertions: u64,
 }
 
 impl<const D: usize> VoxelMap<D> {
@@ -175,14 +183,23 @@ impl<const D: usize> VoxelMap<D> {
             voxel_m,
             max_points_per_voxel,
             min_point_spacing_m: 0.0,
+            max_age_insertions: 0,
             index: HashMap::with_hasher(FixedState::default()),
             cells: Vec::new(),
+            created_at: Vec::new(),
+            insertions: 0,
         }
     }
 
     /// The same map with [`VoxelMap::min_point_spacing_m`] set.
     pub fn with_min_point_spacing(mut self, min_point_spacing_m: f64) -> Self {
         self.min_point_spacing_m = min_point_spacing_m;
+        self
+    }
+
+    /// The same map with [`VoxelMap::max_age_insertions`] set.
+    pub fn with_max_age(mut self, max_age_insertions: u64) -> Self {
+        self.max_age_insertions = max_age_insertions;
         self
     }
 
@@ -208,10 +225,12 @@ impl<const D: usize> VoxelMap<D> {
         mut kept: Option<&mut Vec<Point<D>>>,
     ) {
         let min_d2 = self.min_point_spacing_m * self.min_point_spacing_m;
+        self.insertions += 1;
         for p in points_world {
             let key = voxel_key(p, self.voxel_m);
-            let cells = &mut self.cells;
+            let (cells, created_at, now) = (&mut self.cells, &mut self.created_at, self.insertions);
             let i = *self.index.entry(key).or_insert_with(|| {
+                created_at.push(now);
                 cells.push((key, Vec::with_capacity(1)));
                 cells.len() - 1
             });
@@ -226,19 +245,35 @@ impl<const D: usize> VoxelMap<D> {
         }
     }
 
-    /// Drops voxels whose first point is farther than `max_distance_m` from `center`; true when
-    /// any was dropped.
-    pub fn remove_far(&mut self, center: &Point<D>, max_distance_m: f64) -> bool {
+    /// Drops voxels whose first point is farther than `max_distance_m` from `center`, and
+    /// those first filled more than [`VoxelMap::max_age_insertions`] insertions ago (when
+    /// set); true when any was dropped.
+    pub fn prune(&mut self, center: &Point<D>, max_distance_m: f64) -> bool {
         let max_d2 = max_distance_m * max_distance_m;
-        let before = self.cells.len();
-        self.cells
-            .retain(|(_, points)| points[0].metric_distance(center).powi(2) <= max_d2);
-        if self.cells.len() != before {
-            self.index.clear();
-            self.index
-                .extend(self.cells.iter().enumerate().map(|(i, (key, _))| (*key, i)));
+        let oldest_kept = match self.max_age_insertions {
+            0 => 0,
+            age => self.insertions.saturating_sub(age),
+        };
+        let keep: Vec<bool> = self
+            .cells
+            .iter()
+            .zip(&self.created_at)
+            .map(|((_, points), &created)| {
+                points[0].metric_distance(center).powi(2) <= max_d2 && created >= oldest_kept
+            })
+            .collect();
+        if keep.iter().all(|&k| k) {
+            return false;
         }
-        self.cells.len() != before
+        let mut keep_cell = keep.iter();
+        self.cells.retain(|_| *keep_cell.next().unwrap_or(&true));
+        let mut keep_stamp = keep.iter();
+        self.created_at
+            .retain(|_| *keep_stamp.next().unwrap_or(&true));
+        self.index.clear();
+        self.index
+            .extend(self.cells.iter().enumerate().map(|(i, (key, _))| (*key, i)));
+        true
     }
 
     /// The nearest map point to `query` among the 3^D voxels around the query's voxel, and the
@@ -346,8 +381,42 @@ mod tests {
         map.add_points(&pts);
         map.add_points(&[Point::<3>::new(10.5, 0.5, 0.5)]);
         assert_eq!(map.points().len(), 3);
-        map.remove_far(&Point::<3>::zeros(), 5.0);
+        map.prune(&Point::<3>::zeros(), 5.0);
         assert_eq!(map.points().len(), 2);
+    }
+
+    #[test]
+    fn prune_drops_voxels_first_filled_too_many_insertions_ago() {
+        let at = |x: f64| [Point::<2>::new(x + 0.5, 0.5)];
+        let origin = Point::<2>::zeros();
+        let mut map = VoxelMap::<2>::new(1.0, 1).with_max_age(2);
+        map.add_points(&at(0.0)); // insertion 1
+        map.add_points(&at(1.0)); // 2
+        map.add_points(&at(2.0)); // 3: the first is 2 insertions old, kept
+        assert!(!map.prune(&origin, 100.0));
+        assert_eq!(map.len(), 3);
+        // Insertion 4 sees the first voxel again: it is still full (nothing added), and it
+        // is now 3 insertions old, so it goes.
+        map.add_points(&at(0.0));
+        assert!(map.prune(&origin, 100.0));
+        assert_eq!(map.points(), vec![at(1.0)[0], at(2.0)[0]]);
+        // Seen again once dropped, the place is refilled and counts as new.
+        map.add_points(&at(0.0)); // 5
+        map.add_points(&at(3.0)); // 6: insertions 2 and 3 are now too old
+        assert!(map.prune(&origin, 100.0));
+        assert_eq!(map.points(), vec![at(0.0)[0], at(3.0)[0]]);
+        // The nearest-neighbour index follows the pruned cells.
+        assert_eq!(
+            map.nearest_in_neighbourhood(&at(1.0)[0]).map(|(p, _)| *p),
+            Some(at(0.0)[0])
+        );
+        // Without an age only the radius prunes.
+        let mut keep_all = VoxelMap::<2>::new(1.0, 1);
+        for x in 0..10 {
+            keep_all.add_points(&at(x as f64));
+        }
+        assert!(!keep_all.prune(&origin, 100.0));
+        assert_eq!(keep_all.len(), 10);
     }
 
     #[test]

@@ -58,6 +58,8 @@ impl Default for KittiConfig {
                         / max_points_per_voxel as f64)
                         .sqrt(),
                     local_map_radius_m: max_range_m,
+                    // KISS-ICP keeps the whole map within range.
+                    max_age_keyframes: 0,
                 },
                 // Every scan joins the map.
                 keyframes: KeyframeParams {
