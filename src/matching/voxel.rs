@@ -153,6 +153,15 @@ impl<const D: usize> VoxelFilter<D> {
     }
 }
 
+/// One voxel of a [`VoxelMap`]: its key, the insertion that created it (1 = the first), and
+/// its points (at least one).
+#[derive(Clone, Debug)]
+struct MapVoxel<const D: usize> {
+    key: VoxelKey<D>,
+    created_at: u64,
+    points: Vec<Point<D>>,
+}
+
 /// A local map: at most `max_points_per_voxel` points per voxel, pruned to a radius around the
 /// sensor and, optionally, to the voxels filled by the last few insertions. Points are kept in
 /// voxel-insertion order so the map is reproducible bit for bit.
@@ -170,9 +179,7 @@ pub struct VoxelMap<const D: usize> {
     index: HashMap<VoxelKey<D>, usize, FixedState>,
     /// Voxels in first-insertion order, each with its points: iterating the map needs no
     /// hashing (it is flattened for every kd-tree rebuild).
-    cells: Vec<(VoxelKey<D>, Vec<Point<D>>)>,
-    /// Per cell (same order): the insertion that created it (1 = the first).
-    created_at: Vec<u64>,
+    cells: Vec<MapVoxel<D>>,
     /// Insertions so far.
     insertions: u64,
 }
@@ -186,7 +193,6 @@ impl<const D: usize> VoxelMap<D> {
             max_age_insertions: 0,
             index: HashMap::with_hasher(FixedState::default()),
             cells: Vec::new(),
-            created_at: Vec::new(),
             insertions: 0,
         }
     }
@@ -209,7 +215,7 @@ impl<const D: usize> VoxelMap<D> {
 
     /// Number of points in the map.
     pub fn len(&self) -> usize {
-        self.cells.iter().map(|(_, c)| c.len()).sum()
+        self.cells.iter().map(|c| c.points.len()).sum()
     }
 
     /// Adds world-frame points; a voxel already full ignores further points, and so does one
@@ -228,13 +234,16 @@ impl<const D: usize> VoxelMap<D> {
         self.insertions += 1;
         for p in points_world {
             let key = voxel_key(p, self.voxel_m);
-            let (cells, created_at, now) = (&mut self.cells, &mut self.created_at, self.insertions);
+            let (cells, now) = (&mut self.cells, self.insertions);
             let i = *self.index.entry(key).or_insert_with(|| {
-                created_at.push(now);
-                cells.push((key, Vec::with_capacity(1)));
+                cells.push(MapVoxel {
+                    key,
+                    created_at: now,
+                    points: Vec::with_capacity(1),
+                });
                 cells.len() - 1
             });
-            let cell = &mut self.cells[i].1;
+            let cell = &mut self.cells[i].points;
             let crowded = min_d2 > 0.0 && cell.iter().any(|q| (q - p).norm_squared() < min_d2);
             if cell.len() < self.max_points_per_voxel && !crowded {
                 cell.push(*p);
@@ -254,26 +263,16 @@ impl<const D: usize> VoxelMap<D> {
             0 => 0,
             age => self.insertions.saturating_sub(age),
         };
-        let keep: Vec<bool> = self
-            .cells
-            .iter()
-            .zip(&self.created_at)
-            .map(|((_, points), &created)| {
-                points[0].metric_distance(center).powi(2) <= max_d2 && created >= oldest_kept
-            })
-            .collect();
-        if keep.iter().all(|&k| k) {
-            return false;
+        let before = self.cells.len();
+        self.cells.retain(|c| {
+            c.points[0].metric_distance(center).powi(2) <= max_d2 && c.created_at >= oldest_kept
+        });
+        if self.cells.len() != before {
+            self.index.clear();
+            self.index
+                .extend(self.cells.iter().enumerate().map(|(i, c)| (c.key, i)));
         }
-        let mut keep_cell = keep.iter();
-        self.cells.retain(|_| *keep_cell.next().unwrap_or(&true));
-        let mut keep_stamp = keep.iter();
-        self.created_at
-            .retain(|_| *keep_stamp.next().unwrap_or(&true));
-        self.index.clear();
-        self.index
-            .extend(self.cells.iter().enumerate().map(|(i, (key, _))| (*key, i)));
-        true
+        self.cells.len() != before
     }
 
     /// The nearest map point to `query` among the 3^D voxels around the query's voxel, and the
@@ -289,7 +288,7 @@ impl<const D: usize> VoxelMap<D> {
                 digits /= 3;
                 center[i] + offset
             });
-            let Some(cell) = self.index.get(&key).map(|&i| &self.cells[i].1) else {
+            let Some(cell) = self.index.get(&key).map(|&i| &self.cells[i].points) else {
                 continue;
             };
             for p in cell {
@@ -305,8 +304,8 @@ impl<const D: usize> VoxelMap<D> {
     /// All map points, in a reproducible order.
     pub fn points(&self) -> Vec<Point<D>> {
         let mut points = Vec::with_capacity(self.cells.len());
-        for (_, cell) in &self.cells {
-            points.extend_from_slice(cell);
+        for cell in &self.cells {
+            points.extend_from_slice(&cell.points);
         }
         points
     }
