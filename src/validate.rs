@@ -219,6 +219,7 @@ impl Validate for RegistrationParams {
         s.non_negative("min_translation_m", self.min_translation_m)?;
         s.non_negative("min_rotation_rad", self.min_rotation_rad)?;
         s.non_negative("refine_threshold_m", self.refine_threshold_m)?;
+        s.non_negative("refine_gate_ratio", self.refine_gate_ratio)?;
         s.non_negative("translation_prior_weight", self.translation_prior_weight)?;
         s.non_negative(
             "translation_prior_half_weight_m",

@@ -158,6 +158,18 @@ pub struct RegistrationParams {
     /// the final fit uses only close pairs (0 = off). The wide first stage captures large
     /// prediction errors; the narrow one removes the pull of far, wrong pairs.
     pub refine_threshold_m: f64,
+    /// Between the adaptive-gate ICP and the refinement, ICP runs again under gates this
+    /// many times narrower each (gate / r, gate / r², … while wider than 1.5 ×
+    /// `refine_threshold_m`), each stage from the last one's result (≤ 1 = straight to the
+    /// refinement). The adaptive gate grows with the prediction's error, to 3.1 m at the
+    /// median on MIT CSAIL (yaw-jittery odometry), and ICP's kernel is a third of its gate:
+    /// a fit that far pairs have pulled a few hundredths of a radian off is then out of the
+    /// 0.1 m refinement's reach (its kernel 3.3 cm), which keeps it. Off by default: at 3,
+    /// measured with scripts/bench_perturbed.sh (session 14), MIT CSAIL 0.206 → 0.177 m and
+    /// the simulations 0.184 → 0.187 m, but ACES broke in one of four runs (2.57 m: a turn
+    /// registered 0.17 rad off, a corridor's second pass 2 m beside its first) and Intel
+    /// 0.074 → 0.127 m (0.300 in one run); stages only above 0.3 m: the simulations 0.225 m.
+    pub refine_gate_ratio: f64,
     /// Before ICP on the whole (downsampled) scan, run it on every this-many-th point
     /// (1 = off; only for scans of at least 64 × this many points).
     pub sparse_stage_stride: usize,
@@ -175,6 +187,16 @@ impl RegistrationParams {
             false => self.translation_prior_weight,
         }
     }
+
+    /// The gates (m) of the stages between an ICP under `adaptive_gate_m` and the refinement
+    /// (see `refine_gate_ratio`), widest first; none without a refinement.
+    pub fn intermediate_gates_m(&self, adaptive_gate_m: f64) -> impl Iterator<Item = f64> {
+        let ratio = self.refine_gate_ratio;
+        let narrowest_m = 1.5 * self.refine_threshold_m;
+        let first = (ratio > 1.0 && self.refine_threshold_m > 0.0).then(|| adaptive_gate_m / ratio);
+        std::iter::successors(first, move |gate_m| Some(gate_m / ratio))
+            .take_while(move |&gate_m| gate_m > narrowest_m)
+    }
 }
 
 impl Default for RegistrationParams {
@@ -185,6 +207,7 @@ impl Default for RegistrationParams {
             translation_prior_weight: 5.0,
             translation_prior_half_weight_m: 0.3,
             refine_threshold_m: 0.1,
+            refine_gate_ratio: 0.0,
             sparse_stage_stride: 1,
         }
     }
@@ -352,6 +375,29 @@ pub const MOVED_KEYS: &[(&str, &str, &str)] = &[
 mod tests {
     use super::*;
     use documented::DocumentedFields;
+
+    /// The stages between the adaptive gate and the refinement: each `ratio` times narrower,
+    /// none at or under 1.5 × the refinement's gate, none when off or without a refinement.
+    #[test]
+    fn intermediate_gates_fall_by_the_ratio_down_to_the_refinement() {
+        let params = |ratio: f64, refine_m: f64| RegistrationParams {
+            refine_gate_ratio: ratio,
+            refine_threshold_m: refine_m,
+            ..RegistrationParams::default()
+        };
+        let gates = |p: RegistrationParams, adaptive_m: f64| -> Vec<f64> {
+            p.intermediate_gates_m(adaptive_m).collect()
+        };
+        let staged = gates(params(3.0, 0.1), 3.6);
+        assert_eq!(staged.len(), 2, "{staged:?}");
+        assert!((staged[0] - 1.2).abs() < 1e-12 && (staged[1] - 0.4).abs() < 1e-12);
+        // 0.42 / 3 = 0.14 is not wider than 1.5 × 0.1: straight to the refinement.
+        assert!(gates(params(3.0, 0.1), 0.42).is_empty());
+        assert_eq!(gates(params(2.0, 0.1), 0.8), vec![0.4, 0.2]);
+        assert!(gates(params(0.0, 0.1), 3.6).is_empty());
+        assert!(gates(params(1.0, 0.1), 3.6).is_empty());
+        assert!(gates(params(3.0, 0.0), 3.6).is_empty());
+    }
 
     /// Every moved key names a key its sub-section has, and none is still a key of the
     /// section itself.

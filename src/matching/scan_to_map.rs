@@ -384,7 +384,8 @@ impl<const D: usize> ScanToMap<D> {
         result
     }
 
-    /// ICP from `seed` with the adaptive gate, then the optional narrow refinement.
+    /// ICP from `seed` with the adaptive gate, then under the narrower gates of
+    /// `refine_gate_ratio` and the optional narrow refinement.
     fn align_from<T: NearestNeighbours<D> + Sync>(
         &self,
         source: &[Point<D>],
@@ -394,26 +395,32 @@ impl<const D: usize> ScanToMap<D> {
         icp_params: &IcpParams,
     ) -> IcpResult<D> {
         let result = self.align_sparse_first(source, target, seed, prior, icp_params);
-        let refine_threshold_m = self.params.registration.refine_threshold_m;
+        let registration = &self.params.registration;
+        let refine_threshold_m = registration.refine_threshold_m;
         if refine_threshold_m <= 0.0 || refine_threshold_m >= icp_params.max_correspondence_m {
             return result;
         }
-        let refine_params = IcpParams {
-            max_correspondence_m: refine_threshold_m,
-            ..*icp_params
-        };
-        let refined = align_with_prior_normals(
-            source,
-            self.normals(),
-            target,
-            &result.transform,
-            Some(prior),
-            &refine_params,
-        );
-        IcpResult {
-            iterations: result.iterations + refined.iterations,
-            ..refined
-        }
+        let narrower = registration
+            .intermediate_gates_m(icp_params.max_correspondence_m)
+            .chain(std::iter::once(refine_threshold_m));
+        narrower.fold(result, |result, gate_m| {
+            let params = IcpParams {
+                max_correspondence_m: gate_m,
+                ..*icp_params
+            };
+            let refined = align_with_prior_normals(
+                source,
+                self.normals(),
+                target,
+                &result.transform,
+                Some(prior),
+                &params,
+            );
+            IcpResult {
+                iterations: result.iterations + refined.iterations,
+                ..refined
+            }
+        })
     }
 
     /// ICP on every `registration.sparse_stage_stride`-th source point first, then on all of them from
@@ -716,8 +723,13 @@ mod tests {
     /// odometry) and the retries' gate capped at `retry_gate_m`.
     fn error_past_a_door(retry_gate_m: f64) -> (f64, f64) {
         let mut params = ScanToMapParams::default();
-        params.gate.initial_threshold_m = 4.0;
         params.retry.gate_m = retry_gate_m;
+        error_past_a_door_with(params)
+    }
+
+    /// [`error_past_a_door`] with these parameters (the first stage's gate set to 4 m).
+    fn error_past_a_door_with(mut params: ScanToMapParams) -> (f64, f64) {
+        params.gate.initial_threshold_m = 4.0;
         let truth = pose(3.4, 2.3, 0.1);
         let predicted = truth.compose(&pose(0.05, 0.0, 0.03));
         let mut matcher = ScanToMap::<2>::new(params);
@@ -743,6 +755,24 @@ mod tests {
         assert!(
             capped_m < 0.02 && capped_rad < 0.003,
             "{capped_m} {capped_rad}"
+        );
+    }
+
+    /// The same door without retries: straight from the 4 m fit to the 0.1 m refinement, the
+    /// scan stays where the wall beyond pulled it (the refinement's 3.3 cm kernel cannot undo
+    /// it); through gates falling by 3 (1.33 m, 0.44 m) it reaches the truth, as the wall
+    /// beyond drops out of the pairs before the fit narrows to the refinement.
+    #[test]
+    fn gates_falling_in_stages_undo_the_pull_of_walls_the_map_lacks() {
+        let mut params = ScanToMapParams::default();
+        params.retry.inlier_fraction = 0.0;
+        let (direct_m, _) = error_past_a_door_with(params);
+        params.registration.refine_gate_ratio = 3.0;
+        let (staged_m, staged_rad) = error_past_a_door_with(params);
+        assert!(direct_m > 0.1, "{direct_m}");
+        assert!(
+            staged_m < 0.02 && staged_rad < 0.003,
+            "{staged_m} {staged_rad}"
         );
     }
 

@@ -74,6 +74,7 @@ impl Default for KittiConfig {
                     translation_prior_weight: 0.0,
                     translation_prior_half_weight_m: 0.0,
                     refine_threshold_m: 0.0,
+                    refine_gate_ratio: 0.0,
                     // First ICP on every 8th point: on 01 frame 1 (no velocity yet, highway
                     // speed) the slide to the basin took 75 full iterations, a third of the run.
                     sparse_stage_stride: 8,
