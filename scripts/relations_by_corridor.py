@@ -37,6 +37,12 @@ def open_text(path):
     return open(path)
 
 
+def beam_step_deg(n):
+    """FLASER beam spacing, as gridslam's reader by default (`FlaserAngleStep::Auto`): 180° / n
+    for 180 or 360 beams, else 180° / (n − 1); the first beam at −90°."""
+    return 180.0 / n if n in (180, 360) or n <= 1 else 180.0 / (n - 1)
+
+
 def forward_fractions(raw_log):
     """{ipc_timestamp rounded to 0.1 ms: forward information fraction} per FLASER scan."""
     fractions = {}
@@ -47,7 +53,7 @@ def forward_fractions(raw_log):
         n = int(f[1])
         ranges = np.array(list(map(float, f[2 : 2 + n])))
         stamp = float(f[2 + n + 6])
-        angles = np.radians(np.arange(n) * (180.0 / n) - 90.0)
+        angles = np.radians(np.arange(n) * beam_step_deg(n) - 90.0)
         valid = (ranges > 0.05) & (ranges < 40.0)
         points = np.c_[ranges * np.cos(angles), ranges * np.sin(angles)]
         chord = points[2:] - points[:-2]
