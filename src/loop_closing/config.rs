@@ -136,6 +136,11 @@ pub struct EdgeConfig {
     /// few decimetres odometry is the smoother of the two (on ACES's short relations: 3.7 cm
     /// vs 4.5 cm mean error).
     pub wheel_offsets_between_keyframes: bool,
+    /// Shape each closure's translation information by the surface normals its registration
+    /// met (`closure_sigma_m` where walls face every way, none along a corridor's length):
+    /// point-to-point ICP slides along walls, so an aliased corridor closure would otherwise
+    /// assert its seed's position along the corridor with full weight.
+    pub closure_information_from_normals: bool,
 }
 
 impl Default for LoopClosureConfig {
@@ -269,6 +274,7 @@ impl Default for EdgeConfig {
             wheel_sigma_rad: 0.02,
             wheel_kernel_width: 1.0,
             wheel_offsets_between_keyframes: false,
+            closure_information_from_normals: false,
         }
     }
 }

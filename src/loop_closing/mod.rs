@@ -188,8 +188,6 @@ where
     let started = Instant::now();
     let first_closure_edge = graph.edges.len();
     let edges = &config.edges;
-    let closure_information =
-        G::isotropic_information(edges.closure_sigma_m, edges.closure_sigma_rad);
     let kernel = Kernel::Cauchy {
         scale: edges.closure_kernel_width,
     };
@@ -240,7 +238,9 @@ where
             });
             if accepted {
                 let (from, to) = (places.node(candidate.older), places.node(candidate.newer));
-                let mut edge = Edge::new(from, to, result.t_older_newer, closure_information);
+                let information =
+                    closure_information::<G, D>(result.measured_directions.as_ref(), edges);
+                let mut edge = Edge::new(from, to, result.t_older_newer, information);
                 edge.kernel = Some(kernel);
                 graph.add_edge(edge);
             }
@@ -370,11 +370,66 @@ fn verify_candidate<P: Places<D>, const D: usize>(
     let source = places.source(candidate.newer, nodes);
     let (older, newer) = (places.node(candidate.older), places.node(candidate.newer));
     let prior = nodes[older].between(&nodes[newer]);
-    if candidate.is_wide(config.candidates.radius_m) {
+    let mut verified = if candidate.is_wide(config.candidates.radius_m) {
         verify_wide(&source, target, &prior, candidate, config)
     } else {
         verify(&source, target, &prior, &config.verification, &config.gate)
+    };
+    if verified.accepted && config.edges.closure_information_from_normals {
+        verified.measured_directions = measured_directions(&source, target, &verified, config);
     }
+    verified
+}
+
+/// The translation directions `verified`'s registration of `source` onto `target` measured,
+/// in the newer place's frame (the frame of a closure edge's translation error).
+fn measured_directions<const D: usize>(
+    source: &[crate::geometry::Point<D>],
+    target: &KdTarget<D>,
+    verified: &Verification<D>,
+    config: &LoopClosureConfig,
+) -> Option<nalgebra::SMatrix<f64, D, D>> {
+    let t_older_newer = &verified.t_older_newer;
+    let source_in_older = t_older_newer.transform_points(source);
+    let in_older = crate::matching::degeneracy::matched_normal_tensor(
+        &source_in_older,
+        target,
+        config.verification.fine_gate_m,
+    )?;
+    let rotation = t_older_newer.rotation;
+    Some(rotation.transpose() * in_older * rotation)
+}
+
+/// The share of a closure's translation information every direction keeps however little its
+/// registration measured it: the information stays positive definite (a perfect corridor
+/// would otherwise leave a zero eigenvalue), at most 1 % of the isotropic one (σ ×10).
+const MIN_DIRECTION_SHARE: f64 = 0.01;
+
+/// A closure's information: `closure_sigma_m` / `closure_sigma_rad` on the diagonal, its
+/// translation block shaped by the directions measured M when known: D · M' / σ² with M' =
+/// (1 − s) M + s I/D ([`MIN_DIRECTION_SHARE`] s), so surfaces facing every way, M = I/D, give
+/// the isotropic information.
+fn closure_information<G: PoseGroup, const D: usize>(
+    measured_directions: Option<&nalgebra::SMatrix<f64, D, D>>,
+    edges: &EdgeConfig,
+) -> G::Information {
+    let isotropic = G::isotropic_information(edges.closure_sigma_m, edges.closure_sigma_rad);
+    let Some(directions) = measured_directions else {
+        return isotropic;
+    };
+    let translation_scale = D as f64 / (edges.closure_sigma_m * edges.closure_sigma_m);
+    G::information_from_fn(|r, c| {
+        if r < D && c < D {
+            let floor = if r == c {
+                MIN_DIRECTION_SHARE / D as f64
+            } else {
+                0.0
+            };
+            translation_scale * ((1.0 - MIN_DIRECTION_SHARE) * directions[(r, c)] + floor)
+        } else {
+            G::information_entry(&isotropic, r, c)
+        }
+    })
 }
 
 /// [`verify`] from the seed of a correlative search over the wide candidate's window
@@ -420,4 +475,116 @@ fn in_two_halves<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> V
         out.extend(other.join().expect("worker thread panicked"));
         out
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Point, Rigid2};
+    use crate::graph::{OptimizerConfig, Se2};
+    use nalgebra::{Matrix2, Vector2};
+
+    /// Two walls along the older place's x axis, 1 m either side, a point every 5 cm.
+    fn corridor_in_older() -> Vec<Point<2>> {
+        (0..=400)
+            .flat_map(|k| {
+                let x = -10.0 + 0.05 * k as f64;
+                [Vector2::new(x, 1.0), Vector2::new(x, -1.0)]
+            })
+            .collect()
+    }
+
+    fn shaped_config() -> LoopClosureConfig {
+        let mut config = LoopClosureConfig::default();
+        config.edges.closure_information_from_normals = true;
+        config
+    }
+
+    #[test]
+    fn closure_information_is_isotropic_without_directions_and_shaped_with_them() {
+        let edges = EdgeConfig::default();
+        let isotropic = closure_information::<Se2, 2>(None, &edges);
+        assert_eq!(
+            isotropic,
+            Se2::isotropic_information(edges.closure_sigma_m, edges.closure_sigma_rad)
+        );
+        let per_m2 = 1.0 / (edges.closure_sigma_m * edges.closure_sigma_m);
+        let room = closure_information::<Se2, 2>(Some(&(Matrix2::identity() / 2.0)), &edges);
+        for (r, c) in [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2)] {
+            let (got, want) = (
+                Se2::information_entry(&room, r, c),
+                Se2::information_entry(&isotropic, r, c),
+            );
+            assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "{r},{c}");
+        }
+        let across_y = Matrix2::new(0.0, 0.0, 0.0, 1.0);
+        let corridor = closure_information::<Se2, 2>(Some(&across_y), &edges);
+        let along = Se2::information_entry(&corridor, 0, 0);
+        assert!(
+            (along - MIN_DIRECTION_SHARE * per_m2).abs() < 1e-9,
+            "{along}"
+        );
+        let across = Se2::information_entry(&corridor, 1, 1);
+        assert!((across - (2.0 - MIN_DIRECTION_SHARE) * per_m2).abs() < 1e-9);
+        assert_eq!(
+            Se2::information_entry(&corridor, 2, 2),
+            Se2::information_entry(&isotropic, 2, 2)
+        );
+        assert!(Se2::information_sqrt(&corridor).is_some());
+    }
+
+    #[test]
+    fn a_corridor_closure_measures_across_the_corridor_in_the_newer_places_frame() {
+        let target = KdTarget::new(corridor_in_older());
+        // The newer place 3 m down the corridor, turned 90°: the corridor runs along its y axis.
+        let t_older_newer = Rigid2::from_xy_yaw(3.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let source = t_older_newer
+            .inverse()
+            .transform_points(&corridor_in_older());
+        let verified = verify(
+            &source,
+            &target,
+            &t_older_newer,
+            &shaped_config().verification,
+            &shaped_config().gate,
+        );
+        assert!(verified.accepted);
+        let m = measured_directions(&source, &target, &verified, &shaped_config()).unwrap();
+        assert!((m[(0, 0)] - 1.0).abs() < 1e-6, "across, the newer x: {m}");
+        assert!(m[(1, 1)].abs() < 1e-6, "along, the newer y: {m}");
+    }
+
+    /// Node 1 (turned 90°) after optimising a chain edge that puts it 5 m along x from node 0
+    /// and a closure that claims 6 m and 0.1 m to the side, with the closure's information
+    /// from `directions` (in node 1's frame).
+    fn pulled_by_a_closure(directions: Option<&Matrix2<f64>>) -> Rigid2 {
+        let edges = EdgeConfig::default();
+        let node_1 = Rigid2::from_xy_yaw(5.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let claimed = Rigid2::from_xy_yaw(6.0, 0.1, std::f64::consts::FRAC_PI_2);
+        let mut graph = odometry_chain::<Se2, 2>(&[Rigid2::identity(), node_1], &edges);
+        let information = closure_information::<Se2, 2>(directions, &edges);
+        graph.add_edge(Edge::new(0, 1, claimed, information));
+        optimize(&mut graph, &OptimizerConfig::default()).unwrap();
+        graph.poses[1]
+    }
+
+    #[test]
+    fn a_closure_that_measured_across_a_corridor_does_not_pull_along_it() {
+        // A corridor along the world's x axis is node 1's y axis: measured, its x.
+        let measured_x = Matrix2::new(1.0, 0.0, 0.0, 0.0);
+        let shaped = pulled_by_a_closure(Some(&measured_x));
+        let isotropic = pulled_by_a_closure(None);
+        // σ 2 cm (chain) against 3 cm (closure): the isotropic closure wins 31 % of the metre.
+        assert!(
+            (isotropic.translation.x - 5.31).abs() < 0.01,
+            "{isotropic:?}"
+        );
+        assert!((shaped.translation.x - 5.0).abs() < 0.01, "{shaped:?}");
+        // Across the corridor both pull alike (the shaped one twice as strongly).
+        assert!(
+            (isotropic.translation.y - 0.031).abs() < 0.002,
+            "{isotropic:?}"
+        );
+        assert!((shaped.translation.y - 0.047).abs() < 0.002, "{shaped:?}");
+    }
 }

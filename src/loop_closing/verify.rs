@@ -4,6 +4,7 @@
 use super::config::{GateConfig, VerificationConfig};
 use crate::geometry::{Point, Rigid};
 use crate::matching::icp::{IcpParams, KdTarget, RobustKernel, align};
+use nalgebra::SMatrix;
 
 /// Fewer points than this on either side cannot verify anything.
 const MIN_POINTS: usize = 10;
@@ -18,6 +19,10 @@ pub struct Verification<const D: usize> {
     /// How far the registration moved the prior (m).
     pub correction_m: f64,
     pub accepted: bool,
+    /// Which translation directions the registration measured, in the newer place's frame
+    /// (trace 1; see [`crate::matching::degeneracy::matched_normal_tensor`]): only computed
+    /// for accepted closures when `closure_information_from_normals` is on.
+    pub measured_directions: Option<SMatrix<f64, D, D>>,
 }
 
 impl<const D: usize> Verification<D> {
@@ -29,6 +34,7 @@ impl<const D: usize> Verification<D> {
             inlier_rmse_m: f64::NAN,
             correction_m: 0.0,
             accepted: false,
+            measured_directions: None,
         }
     }
 }
@@ -78,6 +84,7 @@ pub fn verify<const D: usize>(
         inlier_rmse_m: result.inlier_rmse_m,
         correction_m,
         accepted,
+        measured_directions: None,
     }
 }
 

@@ -5,7 +5,8 @@
 //! measures: a direction no normal points along is not measured at all.
 
 use crate::geometry::Point;
-use nalgebra::{Matrix2, SVector, Vector2};
+use crate::matching::icp::KdTarget;
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 /// Beam neighbours farther apart than this (m) do not lie on one surface: no normal there.
 const MAX_NEIGHBOUR_GAP_M: f64 = 0.5;
@@ -60,6 +61,71 @@ pub fn beam_normals<const D: usize>(
             normal[1] = n.y;
         }
         normal
+    })
+}
+
+/// Target points around a match that its surface normal is fitted to.
+const NORMAL_NEIGHBOURS: usize = 8;
+/// A fitted normal counts only where the neighbours' spread along it is under this fraction
+/// of their next-smallest spread (a wall or a plane, not a corner or a cluster).
+const MAX_NORMAL_SPREAD_RATIO: f64 = 0.25;
+/// Fewer surface normals than this tell nothing about the directions measured.
+const MIN_NORMALS: usize = 10;
+
+/// Which directions a registration measured: Σ n nᵀ / count over the target's unit surface
+/// normals n at every point of `source_in_target` (source points already placed in the
+/// target's frame) that lies within `max_distance_m` of the target. Each normal is the axis of
+/// least spread of the [`NORMAL_NEIGHBOURS`] target points nearest to the match, kept only
+/// where they lie on a surface. Trace 1: I/D when surfaces face every way, n nᵀ for one wall.
+/// None with fewer than [`MIN_NORMALS`] normals.
+///
+/// Why: point-to-point ICP in a corridor pairs every point, but those pairs slide along the
+/// walls, so its result along the corridor repeats its seed; a closure so measured must not
+/// claim that direction.
+pub fn matched_normal_tensor<const D: usize>(
+    source_in_target: &[Point<D>],
+    target: &KdTarget<D>,
+    max_distance_m: f64,
+) -> Option<SMatrix<f64, D, D>> {
+    let max_d2 = max_distance_m * max_distance_m;
+    let mut tensor = SMatrix::<f64, D, D>::zeros();
+    let mut count = 0usize;
+    for point in source_in_target {
+        let (nearest, d2) = target.nearest(point)?;
+        if d2 > max_d2 {
+            continue;
+        }
+        if let Some(normal) = surface_normal(&target.nearest_k(nearest, NORMAL_NEIGHBOURS)) {
+            tensor += normal * normal.transpose();
+            count += 1;
+        }
+    }
+    (count >= MIN_NORMALS).then(|| tensor / count as f64)
+}
+
+/// The unit axis of least spread of `points` when they lie on a surface (see
+/// [`MAX_NORMAL_SPREAD_RATIO`]); None for fewer than D + 1 points or no surface.
+fn surface_normal<const D: usize>(points: &[&Point<D>]) -> Option<SVector<f64, D>> {
+    if points.len() <= D {
+        return None;
+    }
+    let mean = points
+        .iter()
+        .fold(SVector::<f64, D>::zeros(), |s, p| s + **p)
+        / points.len() as f64;
+    let covariance = points.iter().fold(SMatrix::<f64, D, D>::zeros(), |s, p| {
+        let d = **p - mean;
+        s + d * d.transpose()
+    });
+    // A D×D eigen-decomposition on a dynamic matrix keeps this free of nalgebra's dimension
+    // bounds (as geometry::project_to_rotation does for its SVD).
+    let eigen = nalgebra::DMatrix::from_column_slice(D, D, covariance.as_slice()).symmetric_eigen();
+    let mut order: Vec<usize> = (0..D).collect();
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    let (least, next) = (eigen.eigenvalues[order[0]], eigen.eigenvalues[order[1]]);
+    (next > 0.0 && least.max(0.0) <= MAX_NORMAL_SPREAD_RATIO * next).then(|| {
+        SVector::<f64, D>::from_iterator(eigen.eigenvectors.column(order[0]).iter().copied())
+            .normalize()
     })
 }
 
@@ -138,5 +204,84 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The corridor of `a_corridor_measures_across_it_only` and a 4 m square room.
+    fn corridor() -> Vec<Point<2>> {
+        let mut scan = wall([-10.0, 1.0], [10.0, 1.0], 0.05);
+        scan.extend(wall([10.0, -1.0], [-10.0, -1.0], 0.05));
+        scan
+    }
+
+    fn square_room() -> Vec<Point<2>> {
+        let corners = [
+            [-2.0, -2.0],
+            [2.0, -2.0],
+            [2.0, 2.0],
+            [-2.0, 2.0],
+            [-2.0, -2.0],
+        ];
+        corners
+            .windows(2)
+            .flat_map(|c| wall(c[0], c[1], 0.05))
+            .collect()
+    }
+
+    #[test]
+    fn matches_in_a_corridor_measure_only_across_it() {
+        let target = KdTarget::new(corridor());
+        // The source: the same walls sampled in between the target's points.
+        let source: Vec<Point<2>> = corridor()
+            .iter()
+            .map(|p| p + Vector2::new(0.025, 0.0))
+            .collect();
+        let tensor = matched_normal_tensor(&source, &target, 0.15).expect("normals");
+        assert!((tensor.trace() - 1.0).abs() < 1e-9, "{tensor}");
+        assert!(tensor[(0, 0)] < 1e-6, "along the corridor: {tensor}");
+        assert!((tensor[(1, 1)] - 1.0).abs() < 1e-6, "across it: {tensor}");
+    }
+
+    #[test]
+    fn matches_in_a_room_measure_both_ways_and_corners_are_no_surface() {
+        let target = KdTarget::new(square_room());
+        let tensor = matched_normal_tensor(&square_room(), &target, 0.15).expect("normals");
+        // Every wall alike (up to how ties among equidistant neighbours near the corners
+        // fall); the points right at a corner fit no line and are left out.
+        assert!((tensor[(0, 0)] - 0.5).abs() < 0.02, "{tensor}");
+        assert!((tensor[(1, 1)] - 0.5).abs() < 0.02, "{tensor}");
+        assert!(tensor[(0, 1)].abs() < 0.02, "{tensor}");
+        let corner = KdTarget::new(vec![
+            Vector2::new(0.0, 0.0),
+            Vector2::new(0.05, 0.0),
+            Vector2::new(0.0, 0.05),
+        ]);
+        assert_eq!(
+            surface_normal(&corner.nearest_k(&Vector2::zeros(), 3)),
+            None
+        );
+    }
+
+    #[test]
+    fn sources_away_from_the_target_or_too_few_measure_nothing() {
+        let target = KdTarget::new(corridor());
+        let far: Vec<Point<2>> = corridor()
+            .iter()
+            .map(|p| p + Vector2::new(0.0, 0.5))
+            .collect();
+        assert_eq!(matched_normal_tensor(&far, &target, 0.15), None);
+        let few = &corridor()[..MIN_NORMALS - 1];
+        assert_eq!(matched_normal_tensor(few, &target, 0.15), None);
+    }
+
+    #[test]
+    fn a_plane_in_3d_has_its_normal() {
+        let plane: Vec<Point<3>> = (0..10)
+            .flat_map(|i| {
+                (0..10).map(move |j| nalgebra::Vector3::new(i as f64 * 0.1, j as f64 * 0.1, 2.0))
+            })
+            .collect();
+        let target = KdTarget::new(plane.clone());
+        let tensor = matched_normal_tensor(&plane, &target, 0.15).expect("normals");
+        assert!((tensor[(2, 2)] - 1.0).abs() < 1e-6, "{tensor}");
     }
 }

@@ -79,6 +79,20 @@ impl<const D: usize> KdTarget<D> {
         let second = nn.get(1).map_or(f64::INFINITY, |n| n.distance);
         Some((&self.points[first.item as usize], first.distance, second))
     }
+
+    /// The `k` target points nearest to `query`, nearest first (fewer when the target has
+    /// fewer).
+    pub fn nearest_k(&self, query: &Point<D>, k: usize) -> Vec<&Point<D>> {
+        let Some(k) = std::num::NonZero::new(k.min(self.points.len())) else {
+            return Vec::new();
+        };
+        let q: [f64; D] = (*query).into();
+        self.tree
+            .nearest_n::<SquaredEuclidean>(&q, k)
+            .into_iter()
+            .map(|nn| &self.points[nn.item as usize])
+            .collect()
+    }
 }
 
 /// Robust M-estimator weights w(r) for a residual r (m). `scale_m` is the kernel width.
