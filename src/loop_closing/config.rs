@@ -139,7 +139,10 @@ pub struct EdgeConfig {
     /// Shape each closure's translation information by the surface normals its registration
     /// met (`closure_sigma_m` where walls face every way, none along a corridor's length):
     /// point-to-point ICP slides along walls, so an aliased corridor closure would otherwise
-    /// assert its seed's position along the corridor with full weight.
+    /// assert its seed's position along the corridor with full weight. On in 2D (measured
+    /// with scripts/bench_perturbed.sh, session 15: Intel 0.074 → 0.069 m, MIT CSAIL 0.206 →
+    /// 0.200 m, ACES relations 0.0440 → 0.0439 m, no simulation worse by more than 2 mm);
+    /// off for KITTI, where it was not measured.
     pub closure_information_from_normals: bool,
 }
 
@@ -218,6 +221,8 @@ impl LoopClosureConfig {
                 closure_sigma_rad: 0.005,
                 closure_kernel_width: 3.0,
                 closure_kernel_widening: 1.0,
+                // Not measured on KITTI: its closures keep the isotropic information.
+                closure_information_from_normals: false,
                 ..EdgeConfig::default()
             },
             optimizer: OptimizerConfig::default(),
@@ -274,7 +279,7 @@ impl Default for EdgeConfig {
             wheel_sigma_rad: 0.02,
             wheel_kernel_width: 1.0,
             wheel_offsets_between_keyframes: false,
-            closure_information_from_normals: false,
+            closure_information_from_normals: true,
         }
     }
 }
