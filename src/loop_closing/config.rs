@@ -142,7 +142,8 @@ pub struct EdgeConfig {
     /// assert its seed's position along the corridor with full weight. On in 2D (measured
     /// with scripts/bench_perturbed.sh, session 15: Intel 0.074 → 0.069 m, MIT CSAIL 0.206 →
     /// 0.200 m, ACES relations 0.0440 → 0.0439 m, no simulation worse by more than 2 mm);
-    /// off for KITTI, where it was not measured.
+    /// off for KITTI, where it was not measured (the shared KITTI runs, 16 and 10 frames, close
+    /// no loop).
     pub closure_information_from_normals: bool,
 }
 
@@ -221,7 +222,8 @@ impl LoopClosureConfig {
                 closure_sigma_rad: 0.005,
                 closure_kernel_width: 3.0,
                 closure_kernel_widening: 1.0,
-                // Not measured on KITTI: its closures keep the isotropic information.
+                // Not measured on KITTI (the shared runs close no loop): its closures keep
+                // the isotropic information.
                 closure_information_from_normals: false,
                 ..EdgeConfig::default()
             },
