@@ -138,6 +138,55 @@ fn intel_runs_all_scans_into_maps() {
     assert!(optimized <= 0.2, "optimised {optimized} m from GMapping");
     assert!(icp <= 0.5, "ICP {icp} m from GMapping");
     assert!(optimized < icp);
+
+    // Closures' translation information follows the surface normals their registration met
+    // (`closure_information_from_normals`): the lab's corridors give closures that hardly
+    // measure along them, its rooms closures that measure both ways (measured: 29 % and 30 %
+    // of 904), and each keeps the configured total, trace 2 / σ² (σ = 3 cm).
+    let g2o = std::fs::read_to_string(out.join("posegraph.g2o")).unwrap();
+    let ratios: Vec<f64> = g2o.lines().filter_map(closure_eigenvalue_ratio).collect();
+    assert_eq!(
+        ratios.len() as u64,
+        report["loop_closures"]["accepted"].as_u64().unwrap()
+    );
+    let share = |keep: fn(f64) -> bool| {
+        ratios.iter().filter(|&&r| keep(r)).count() as f64 / ratios.len() as f64
+    };
+    assert!(
+        share(|r| r < 0.3) > 0.15,
+        "corridor closures {}",
+        share(|r| r < 0.3)
+    );
+    assert!(
+        share(|r| r > 0.6) > 0.15,
+        "room closures {}",
+        share(|r| r > 0.6)
+    );
+}
+
+/// For a closure edge of a 2D `posegraph.g2o` line (not between consecutive nodes), the ratio
+/// of the smaller to the larger eigenvalue of its translation information, after checking
+/// that the block is positive definite with trace 2 / (3 cm)².
+fn closure_eigenvalue_ratio(line: &str) -> Option<f64> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.first() != Some(&"EDGE_SE2") {
+        return None;
+    }
+    let (from, to): (usize, usize) = (f[1].parse().unwrap(), f[2].parse().unwrap());
+    if to == from + 1 {
+        return None;
+    }
+    let info: Vec<f64> = f[6..12].iter().map(|v| v.parse().unwrap()).collect();
+    let (xx, xy, yy) = (info[0], info[1], info[3]);
+    let trace = xx + yy;
+    assert!(
+        (trace - 2.0 / 0.03f64.powi(2)).abs() < 1e-6 * trace,
+        "{line}"
+    );
+    let gap = ((xx - yy).powi(2) + 4.0 * xy * xy).sqrt();
+    let (small, large) = ((trace - gap) / 2.0, (trace + gap) / 2.0);
+    assert!(small > 0.0, "{line}");
+    Some(small / large)
 }
 
 /// The first `lines` lines of the ACES log, as a plain `.clf`.
