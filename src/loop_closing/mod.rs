@@ -400,9 +400,9 @@ fn measured_directions<const D: usize>(
     Some(rotation.transpose() * in_older * rotation)
 }
 
-/// The share of a closure's translation information every direction keeps however little its
-/// registration measured it: the information stays positive definite (a perfect corridor
-/// would otherwise leave a zero eigenvalue), at most 1 % of the isotropic one (σ ×10).
+/// The share of the isotropic translation information every direction of a closure keeps
+/// however little its registration measured it (1 %: σ at most ×10), so the information stays
+/// positive definite (a perfect corridor would otherwise leave a zero eigenvalue).
 const MIN_DIRECTION_SHARE: f64 = 0.01;
 
 /// A closure's information: `closure_sigma_m` / `closure_sigma_rad` on the diagonal, its
