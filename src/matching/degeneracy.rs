@@ -142,11 +142,40 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn a_corridor_measures_across_it_only() {
-        // Two walls along x, 1 m either side: every normal is ±y.
+    /// Two walls along x, 1 m either side, sampled every 5 cm in beam order.
+    fn corridor() -> Vec<Point<2>> {
         let mut scan = wall([-10.0, 1.0], [10.0, 1.0], 0.05);
         scan.extend(wall([10.0, -1.0], [-10.0, -1.0], 0.05));
+        scan
+    }
+
+    /// [`corridor`] with every point moved by (dx, dy) m.
+    fn corridor_moved_by(dx: f64, dy: f64) -> Vec<Point<2>> {
+        corridor()
+            .iter()
+            .map(|p| p + Vector2::new(dx, dy))
+            .collect()
+    }
+
+    /// A 4 m square room around the origin, sampled every 5 cm in beam order.
+    fn square_room() -> Vec<Point<2>> {
+        let corners = [
+            [-2.0, -2.0],
+            [2.0, -2.0],
+            [2.0, 2.0],
+            [-2.0, 2.0],
+            [-2.0, -2.0],
+        ];
+        corners
+            .windows(2)
+            .flat_map(|c| wall(c[0], c[1], 0.05))
+            .collect()
+    }
+
+    #[test]
+    fn a_corridor_measures_across_it_only() {
+        // Every normal is ±y.
+        let scan = corridor();
         let along = information_fraction_along(&scan, &Vector2::x());
         let across = information_fraction_along(&scan, &Vector2::y());
         assert!(along < 1e-9, "{along}");
@@ -155,17 +184,7 @@ mod tests {
 
     #[test]
     fn a_square_room_measures_both_ways_equally() {
-        let corners = [
-            [-2.0, -2.0],
-            [2.0, -2.0],
-            [2.0, 2.0],
-            [-2.0, 2.0],
-            [-2.0, -2.0],
-        ];
-        let scan: Vec<Point<2>> = corners
-            .windows(2)
-            .flat_map(|c| wall(c[0], c[1], 0.05))
-            .collect();
+        let scan = square_room();
         let along = information_fraction_along(&scan, &Vector2::x());
         // Each wall's two end samples pair with the next wall's: a few diagonal normals.
         assert!((along - 0.5).abs() < 0.01, "{along}");
@@ -206,35 +225,11 @@ mod tests {
         }
     }
 
-    /// The corridor of `a_corridor_measures_across_it_only` and a 4 m square room.
-    fn corridor() -> Vec<Point<2>> {
-        let mut scan = wall([-10.0, 1.0], [10.0, 1.0], 0.05);
-        scan.extend(wall([10.0, -1.0], [-10.0, -1.0], 0.05));
-        scan
-    }
-
-    fn square_room() -> Vec<Point<2>> {
-        let corners = [
-            [-2.0, -2.0],
-            [2.0, -2.0],
-            [2.0, 2.0],
-            [-2.0, 2.0],
-            [-2.0, -2.0],
-        ];
-        corners
-            .windows(2)
-            .flat_map(|c| wall(c[0], c[1], 0.05))
-            .collect()
-    }
-
     #[test]
     fn matches_in_a_corridor_measure_only_across_it() {
         let target = KdTarget::new(corridor());
         // The source: the same walls sampled in between the target's points.
-        let source: Vec<Point<2>> = corridor()
-            .iter()
-            .map(|p| p + Vector2::new(0.025, 0.0))
-            .collect();
+        let source = corridor_moved_by(0.025, 0.0);
         let tensor = matched_normal_tensor(&source, &target, 0.15).expect("normals");
         assert!((tensor.trace() - 1.0).abs() < 1e-9, "{tensor}");
         assert!(tensor[(0, 0)] < 1e-6, "along the corridor: {tensor}");
@@ -264,10 +259,7 @@ mod tests {
     #[test]
     fn sources_away_from_the_target_or_too_few_measure_nothing() {
         let target = KdTarget::new(corridor());
-        let far: Vec<Point<2>> = corridor()
-            .iter()
-            .map(|p| p + Vector2::new(0.0, 0.5))
-            .collect();
+        let far = corridor_moved_by(0.0, 0.5);
         assert_eq!(matched_normal_tensor(&far, &target, 0.15), None);
         let few = &corridor()[..MIN_NORMALS - 1];
         assert_eq!(matched_normal_tensor(few, &target, 0.15), None);
