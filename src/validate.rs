@@ -340,6 +340,12 @@ impl Validate for LoopClosureConfig {
         c.within("radius_per_m", self.candidates.radius_per_m, 0.0, 1.0)?;
         // The correlative search of a wide candidate covers its radius: bounded work.
         c.within("max_radius_m", self.candidates.max_radius_m, 0.0, 50.0)?;
+        c.within(
+            "wide_spacing_m",
+            self.candidates.wide_spacing_m,
+            0.0,
+            1000.0,
+        )?;
         let v = s.sub("verification");
         let v = Section(&v);
         let ver = &self.verification;
@@ -353,8 +359,15 @@ impl Validate for LoopClosureConfig {
         )?;
         v.positive("fine_gate_m", ver.fine_gate_m)?;
         v.angle("wide_window_rad", ver.wide_window_rad)?;
+        v.within(
+            "wide_angular_step_rad",
+            ver.wide_angular_step_rad,
+            0.001,
+            0.2,
+        )?;
         v.within("wide_cell_m", ver.wide_cell_m, 0.01, 1.0)?;
         v.fraction("wide_max_runner_up_ratio", ver.wide_max_runner_up_ratio)?;
+        v.fraction("wide_min_score", ver.wide_min_score)?;
         v.count(
             "fine_max_iterations",
             ver.fine_max_iterations,

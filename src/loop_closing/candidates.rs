@@ -38,6 +38,14 @@ pub struct CandidateConfig {
     pub radius_per_m: f64,
     /// Proximity candidates: the grown radius is at most this (m).
     pub max_radius_m: f64,
+    /// Wide candidates: at most this many per (newer) pose, nearest first (0 =
+    /// `max_per_pose`). Each costs a correlative search, and the nearest is the likeliest.
+    pub wide_max_per_pose: usize,
+    /// Wide candidates: only from a place at least this far (m, along the trajectory) from
+    /// the last place that proposed some, so their searches come every so many metres
+    /// whatever the keyframe spacing (0 = from every proximity place). Keyframes 10 cm
+    /// apart would otherwise search the same lost place over and over.
+    pub wide_spacing_m: f64,
 }
 
 impl Default for CandidateConfig {
@@ -49,6 +57,8 @@ impl Default for CandidateConfig {
             max_per_pose: 3,
             radius_per_m: 0.0,
             max_radius_m: 2.0,
+            wide_max_per_pose: 0,
+            wide_spacing_m: 0.0,
         }
     }
 }
@@ -316,6 +326,7 @@ mod tests {
             max_per_pose: 1,
             radius_per_m: 0.0,
             max_radius_m: 0.7,
+            ..CandidateConfig::default()
         };
         let c = loop_closure_candidates(&two_laps(), &config);
         // (0, 100) is found by both searches and kept once, as an interval candidate.

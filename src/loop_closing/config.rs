@@ -80,6 +80,8 @@ pub struct VerificationConfig {
     /// (rad) in rotation: drift that moved two views of a place metres apart also turned
     /// them, beyond the reach of ICP from the prior.
     pub wide_window_rad: f64,
+    /// 2D, wide candidates: angle step (rad) of the search (ICP refines what lies between).
+    pub wide_angular_step_rad: f64,
     /// 2D, wide candidates: cell size (m) of the search's likelihood field (its translation
     /// step; ICP refines what lies between).
     pub wide_cell_m: f64,
@@ -87,6 +89,12 @@ pub struct VerificationConfig {
     /// best one scores this fraction of the best score or more (1 = no check): two doors or
     /// pillars alike, metres apart, fit a view equally well, and then the best is chance.
     pub wide_max_runner_up_ratio: f64,
+    /// 2D, wide candidates: the search returns no seed (the candidate is rejected without ICP)
+    /// when no pose of its window reaches this mean likelihood (0..1), and prunes every block
+    /// of poses whose bound is below it (0 = no floor): most wide candidates are two
+    /// different places, and without a floor the branch and bound must still find their best
+    /// poor fit.
+    pub wide_min_score: f64,
 }
 
 /// The acceptance gate on the fine ICP's result.
@@ -166,6 +174,7 @@ impl Default for LoopClosureConfig {
                 max_per_pose: 2,
                 radius_per_m: 0.0,
                 max_radius_m: 2.0,
+                ..CandidateConfig::default()
             },
             verification: VerificationConfig::default(),
             gate: GateConfig::default(),
@@ -196,6 +205,7 @@ impl LoopClosureConfig {
                 max_per_pose: 1,
                 radius_per_m: 0.0,
                 max_radius_m: 10.0,
+                ..CandidateConfig::default()
             },
             verification: VerificationConfig {
                 submap_half_width: 0,
@@ -250,8 +260,10 @@ impl Default for VerificationConfig {
             fine_gate_m: 0.15,
             fine_max_iterations: 30,
             wide_window_rad: 0.5,
+            wide_angular_step_rad: 0.02,
             wide_cell_m: 0.1,
             wide_max_runner_up_ratio: 1.0,
+            wide_min_score: 0.0,
         }
     }
 }

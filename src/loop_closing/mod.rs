@@ -141,16 +141,75 @@ impl<const D: usize> Preverified<D> {
 
 /// The candidates a round proposes between places at `positions` with the newer place in
 /// `newer`, before those already tried are dropped: both kinds, proximity ones only at every
-/// `proximity_stride`-th newer place.
+/// `proximity_stride`-th newer place, wide ones only as `[candidates] wide_max_per_pose` and
+/// `wide_spacing_m` allow.
 fn proposed_candidates<const D: usize>(
     positions: &[crate::geometry::Point<D>],
     newer: std::ops::Range<usize>,
     config: &LoopClosureConfig,
 ) -> impl Iterator<Item = Candidate> {
     let stride = config.proximity_stride.max(1);
+    let wide = WideAllowance::new(positions, stride, &config.candidates);
+    let mut per_place = (usize::MAX, 0);
     candidates::loop_closure_candidates_of(positions, newer, &config.candidates)
         .into_iter()
         .filter(move |c| c.kind == CandidateKind::Interval || c.newer % stride == 0)
+        .filter(move |c| {
+            if !c.is_wide(wide.base_radius_m) {
+                return true;
+            }
+            // Candidates come by newer place, nearest first: count each place's wide ones.
+            if per_place.0 != c.newer {
+                per_place = (c.newer, 0);
+            }
+            per_place.1 += 1;
+            per_place.1 <= wide.max_per_place && wide.spaced(c.newer)
+        })
+}
+
+/// Which wide candidates [`proposed_candidates`] keeps.
+struct WideAllowance {
+    base_radius_m: f64,
+    max_per_place: usize,
+    /// Distance (m) along the places to each place, with `spacing_m` > 0.
+    travelled_m: Vec<f64>,
+    spacing_m: f64,
+    stride: usize,
+}
+
+impl WideAllowance {
+    fn new<const D: usize>(
+        positions: &[crate::geometry::Point<D>],
+        stride: usize,
+        config: &CandidateConfig,
+    ) -> Self {
+        let spacing_m = config.wide_spacing_m;
+        Self {
+            base_radius_m: config.radius_m,
+            max_per_place: match config.wide_max_per_pose {
+                0 => usize::MAX,
+                n => n,
+            },
+            travelled_m: if spacing_m > 0.0 {
+                crate::geometry::cumulative_distance_m(positions.iter().copied())
+            } else {
+                Vec::new()
+            },
+            spacing_m,
+            stride,
+        }
+    }
+
+    /// Whether `place` (a proximity place) is the first of its `spacing_m` stretch of the
+    /// trajectory: the proximity place before it lies in an earlier one. Depends on the
+    /// places up to `place` only, as the verification ahead needs.
+    fn spaced(&self, place: usize) -> bool {
+        if self.spacing_m <= 0.0 || place < self.stride {
+            return true;
+        }
+        let stretch = |p: usize| (self.travelled_m[p] / self.spacing_m).floor();
+        stretch(place) != stretch(place - self.stride)
+    }
 }
 
 /// The graph over `nodes` with one edge between consecutive nodes, each measuring the
@@ -586,5 +645,68 @@ mod tests {
             "{isotropic:?}"
         );
         assert!((shaped.translation.y - 0.047).abs() < 0.002, "{shaped:?}");
+    }
+
+    /// Two laps of a 20 m straight track, places 10 cm apart, the second lap 3 m to the side:
+    /// every place of the second lap has only wide pairs (3 m > the 2 m base radius).
+    fn second_lap_three_metres_aside() -> Vec<Point<2>> {
+        let lap = |y: f64| (0..200).map(move |k| Vector2::new(0.1 * k as f64, y));
+        lap(0.0).chain(lap(3.0).rev()).collect()
+    }
+
+    fn wide_config(wide_max_per_pose: usize, wide_spacing_m: f64) -> LoopClosureConfig {
+        let mut config = LoopClosureConfig::default();
+        config.candidates.radius_per_m = 0.1;
+        config.candidates.max_radius_m = 4.0;
+        config.candidates.wide_max_per_pose = wide_max_per_pose;
+        config.candidates.wide_spacing_m = wide_spacing_m;
+        config
+    }
+
+    #[test]
+    fn wide_candidates_are_capped_per_place_and_spaced_along_the_trajectory() {
+        let positions = second_lap_three_metres_aside();
+        let all = 0..positions.len();
+        let proposed = |config: &LoopClosureConfig| -> Vec<Candidate> {
+            proposed_candidates(&positions, all.clone(), config)
+                .filter(|c| c.kind == CandidateKind::Proximity)
+                .collect()
+        };
+        let unlimited = proposed(&wide_config(0, 0.0));
+        let base = LoopClosureConfig::default().candidates.radius_m;
+        assert!(unlimited.iter().all(|c| c.is_wide(base)));
+        let per_place = |c: &[Candidate]| {
+            let mut counts = BTreeMap::<usize, usize>::new();
+            for c in c {
+                *counts.entry(c.newer).or_default() += 1;
+            }
+            counts
+        };
+        let stride = LoopClosureConfig::default().proximity_stride;
+        let counts = per_place(&unlimited);
+        let most = LoopClosureConfig::default().candidates.max_per_pose;
+        assert!(most > 1);
+        assert!(counts.values().all(|&n| n == most), "{counts:?}");
+        // One per place: the nearest.
+        let capped = proposed(&wide_config(1, 0.0));
+        assert_eq!(per_place(&capped).len(), per_place(&unlimited).len());
+        for c in &capped {
+            let nearest = unlimited.iter().find(|u| u.newer == c.newer).unwrap();
+            assert_eq!(c, nearest);
+        }
+        // Every metre: places 0.3 m apart (the proximity stride) propose one each time the
+        // trajectory passes a whole metre, so consecutive ones lie 0.9-1.2 m apart.
+        let spaced = proposed(&wide_config(1, 1.0));
+        let places: Vec<usize> = per_place(&spaced).into_keys().collect();
+        assert!(
+            places.len() * 3 < per_place(&capped).len(),
+            "{}",
+            places.len()
+        );
+        for pair in places.windows(2) {
+            let apart_m = 0.1 * (pair[1] - pair[0]) as f64;
+            assert!((0.9 - 1e-9..=1.2 + 1e-9).contains(&apart_m), "{pair:?}");
+            assert_eq!(pair[0] % stride, 0);
+        }
     }
 }

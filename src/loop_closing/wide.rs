@@ -25,7 +25,7 @@ fn search_params(candidate: &Candidate, verification: &VerificationConfig) -> Co
     CorrelativeParams {
         window_m: candidate.radius_m,
         window_rad: verification.wide_window_rad,
-        angular_step_rad: 0.02,
+        angular_step_rad: verification.wide_angular_step_rad,
         cell_m: verification.wide_cell_m,
         coarse_cells: 4,
         bound_levels: WIDE_BOUND_LEVELS,
@@ -82,7 +82,8 @@ pub fn wide_search<const D: usize>(
     }
     let params = search_params(candidate, verification);
     let source_points = correlative::planar_points(source);
-    let (field, best) = correlative::search_around(target, &source_points, prior, &params);
+    let floor = verification.wide_min_score;
+    let (field, best) = correlative::search_around(target, &source_points, prior, &params, floor);
     Some(WideSearch {
         field,
         centre: correlative::pose2_of(prior),

@@ -111,8 +111,11 @@ pub struct CorrelativeMatch {
 /// The likelihood field of a map over a square region, fine and coarse.
 pub struct LikelihoodField {
     cell_m: f64,
-    /// World coordinates (m) of the corner of cell (0, 0).
+    /// World coordinates (m) of the corner of cell (0, 0) of the whole square.
     origin: [f64; 2],
+    /// The square's cell that is the first stored one (the stored box's corner).
+    first: (i64, i64),
+    /// Stored cells per row and rows (the map's box within the square).
     width: usize,
     height: usize,
     /// Mean likelihood per fine cell, row-major (y · width + x).
@@ -134,30 +137,49 @@ impl LikelihoodField {
     ) -> Self {
         let cell_m = params.cell_m;
         let n = (2.0 * half_m / cell_m).ceil() as usize + 1;
-        let origin = [centre[0] - half_m, centre[1] - half_m];
+        let coarse_cells = params.coarse_cells.max(1);
         let mut field = Self {
             cell_m,
-            origin,
+            origin: [centre[0] - half_m, centre[1] - half_m],
+            first: (0, 0),
             width: n,
             height: n,
             fine: Vec::new(),
             bounds: Vec::new(),
-            coarse_cells: params.coarse_cells.max(1),
+            coarse_cells,
         };
-        let mut occupied = vec![false; n * n];
-        for p in map_points {
-            if let Some(i) = field.cell_of(p) {
-                occupied[i] = true;
-            }
+        let occupied_cells: Vec<(i64, i64)> = map_points
+            .map(|p| field.cell_coords(p))
+            .filter(|&(cx, cy)| field.index(cx, cy).is_some())
+            .collect();
+        // Cells farther than 3σ from every map point are 0, and so is every bound of a block
+        // made of them alone: the field only stores the map points' bounding box, padded by
+        // 3σ and, below, by the largest block (a block starting left of or below the box may
+        // still reach into it). Outside, every lookup reads 0, as the stored cells would.
+        let top_block = (coarse_cells << (params.bound_levels.max(1) - 1)) as i64;
+        let reach = (3.0 * params.sigma_m / cell_m).ceil() as i64 + 1;
+        let (x_cells, y_cells) = (
+            padded_span(occupied_cells.iter().map(|c| c.0), reach, top_block, n),
+            padded_span(occupied_cells.iter().map(|c| c.1), reach, top_block, n),
+        );
+        // Cells keep the square's numbering (from its corner, as the map points were
+        // binned): a point's cell does not depend on how much of the square is stored.
+        field.first = (x_cells.start as i64, y_cells.start as i64);
+        let (w, h) = (x_cells.len(), y_cells.len());
+        (field.width, field.height) = (w, h);
+        let mut occupied = vec![false; w * h];
+        for (cx, cy) in occupied_cells {
+            let (x, y) = (cx - x_cells.start as i64, cy - y_cells.start as i64);
+            occupied[y as usize * w + x as usize] = true;
         }
-        let d2 = squared_distance_transform(&occupied, n, n);
+        let d2 = squared_distance_transform(&occupied, w, h);
         field.fine = likelihood_of(&d2, cell_m, params.sigma_m);
-        field.bounds = vec![block_max(&field.fine, n, n, field.coarse_cells)];
-        for h in 1..params.bound_levels.max(1) {
-            let half = field.block_cells(h - 1) as usize;
+        field.bounds = vec![block_max(&field.fine, w, h, coarse_cells)];
+        for level in 1..params.bound_levels.max(1) {
+            let half = field.block_cells(level - 1) as usize;
             field
                 .bounds
-                .push(doubled_max(&field.bounds[h - 1], n, n, half));
+                .push(doubled_max(&field.bounds[level - 1], w, h, half));
         }
         field
     }
@@ -180,7 +202,9 @@ impl LikelihoodField {
         )
     }
 
+    /// The stored index of the square's cell (cx, cy), if stored.
     fn index(&self, cx: i64, cy: i64) -> Option<usize> {
+        let (cx, cy) = (cx - self.first.0, cy - self.first.1);
         (cx >= 0 && cy >= 0 && (cx as usize) < self.width && (cy as usize) < self.height)
             .then(|| cy as usize * self.width + cx as usize)
     }
@@ -231,8 +255,20 @@ pub fn search(
     predicted: &Pose2,
     params: &CorrelativeParams,
 ) -> Option<CorrelativeMatch> {
+    search_above(field, points_sensor, predicted, params, f64::NEG_INFINITY)
+}
+
+/// [`search`] for a best pose scoring at least `min_score` (None when there is none): blocks
+/// bounded below it are pruned unexplored, so a window without such a pose costs little.
+pub fn search_above(
+    field: &LikelihoodField,
+    points_sensor: &[[f64; 2]],
+    predicted: &Pose2,
+    params: &CorrelativeParams,
+    min_score: f64,
+) -> Option<CorrelativeMatch> {
     let floor = Floor {
-        min_score: f64::NEG_INFINITY,
+        min_score,
         stop_at_first: false,
     };
     search_outside(field, points_sensor, predicted, params, None, floor)
@@ -300,7 +336,7 @@ fn search_outside(
     }
     let window = Window::new(params, field.cell_m);
     // Cells of the points at every angle, translated by the prediction.
-    let angles: Vec<Vec<(i64, i64)>> = (-window.angles..=window.angles)
+    let angles: Vec<ScanCells> = (-window.angles..=window.angles)
         .map(|a| {
             let yaw = predicted.yaw + a as f64 * params.angular_step_rad;
             rotated_cells(field, &points, predicted, yaw)
@@ -351,7 +387,7 @@ struct Block {
 /// pruned once their bound cannot beat the best score found (or reach the floor).
 struct BranchAndBound<'a, F: Fn(i64, i64) -> bool> {
     field: &'a LikelihoodField,
-    angles: &'a [Vec<(i64, i64)>],
+    angles: &'a [ScanCells],
     window: &'a Window,
     /// Whether an offset lies outside the excluded disc.
     outside: &'a F,
@@ -362,7 +398,7 @@ struct BranchAndBound<'a, F: Fn(i64, i64) -> bool> {
 
 impl<'a, F: Fn(i64, i64) -> bool> BranchAndBound<'a, F> {
     /// The points' cells at `angle` (borrowed from the search, not from `self`).
-    fn cells(&self, angle: i64) -> &'a [(i64, i64)] {
+    fn cells(&self, angle: i64) -> &'a ScanCells {
         &self.angles[(angle + self.window.angles) as usize]
     }
 
@@ -494,15 +530,24 @@ impl Window {
     }
 }
 
+/// The fine cells a scan's points fall in at one angle, each once with the number of points
+/// in it: points a cell apart or less share cells (a wall sampled every 5 cm on a 10 cm
+/// field), and every score looks each cell up once.
+struct ScanCells {
+    /// (cell x, cell y, points in the cell).
+    cells: Vec<(i64, i64, f64)>,
+    points: usize,
+}
+
 /// Fine cells of `points` rotated to `yaw` about the sensor and moved to the prediction.
 fn rotated_cells(
     field: &LikelihoodField,
     points: &[[f64; 2]],
     predicted: &Pose2,
     yaw: f64,
-) -> Vec<(i64, i64)> {
+) -> ScanCells {
     let (s, c) = yaw.sin_cos();
-    points
+    let mut cells: Vec<(i64, i64)> = points
         .iter()
         .map(|p| {
             field.cell_coords([
@@ -510,25 +555,39 @@ fn rotated_cells(
                 s * p[0] + c * p[1] + predicted.y,
             ])
         })
-        .collect()
+        .collect();
+    cells.sort_unstable();
+    let mut counted: Vec<(i64, i64, f64)> = Vec::with_capacity(cells.len());
+    for (cx, cy) in cells {
+        match counted.last_mut() {
+            Some(last) if (last.0, last.1) == (cx, cy) => last.2 += 1.0,
+            _ => counted.push((cx, cy, 1.0)),
+        }
+    }
+    ScanCells {
+        cells: counted,
+        points: points.len(),
+    }
 }
 
-fn fine_score(field: &LikelihoodField, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
+fn fine_score(field: &LikelihoodField, cells: &ScanCells, dx: i64, dy: i64) -> f64 {
     mean_over(field, &field.fine, cells, dx, dy)
 }
 
-fn mean_over(
-    field: &LikelihoodField,
-    values: &[f32],
-    cells: &[(i64, i64)],
-    dx: i64,
-    dy: i64,
-) -> f64 {
-    let sum: f32 = cells
+/// The mean of `values` over the scan's points shifted by (dx, dy) cells (0 outside the
+/// field). Summed in f64: every value is an f32 in [e^(−4.5), 1] or 0 (`likelihood_of`), so
+/// the sum is exact and does not depend on the order of the cells.
+fn mean_over(field: &LikelihoodField, values: &[f32], cells: &ScanCells, dx: i64, dy: i64) -> f64 {
+    let sum: f64 = cells
+        .cells
         .iter()
-        .map(|&(cx, cy)| field.index(cx + dx, cy + dy).map_or(0.0, |i| values[i]))
+        .map(|&(cx, cy, n)| {
+            field
+                .index(cx + dx, cy + dy)
+                .map_or(0.0, |i| n * values[i] as f64)
+        })
         .sum();
-    sum as f64 / cells.len() as f64
+    sum / cells.points as f64
 }
 
 /// Squared distance (cells²) from every cell to the nearest occupied one: Felzenszwalb and
@@ -598,6 +657,23 @@ fn distance_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
     }
 }
 
+/// The cells `[min − below − reach, max + reach]` of `cells` (all in 0..n), clipped to 0..n;
+/// empty without cells.
+fn padded_span(
+    cells: impl Iterator<Item = i64>,
+    reach: i64,
+    below: i64,
+    n: usize,
+) -> std::ops::Range<usize> {
+    let (lo, hi) = cells.fold((i64::MAX, i64::MIN), |(lo, hi), c| (lo.min(c), hi.max(c)));
+    if lo > hi {
+        return 0..0;
+    }
+    let start = (lo - below - reach).max(0) as usize;
+    let end = ((hi + reach + 1) as usize).min(n);
+    start..end
+}
+
 /// exp(−d² / 2σ²) per cell, 0 beyond 3σ.
 fn likelihood_of(d2_cells: &[f64], cell_m: f64, sigma_m: f64) -> Vec<f32> {
     let cutoff = (3.0 * sigma_m / cell_m).powi(2);
@@ -662,19 +738,20 @@ pub fn planar_points<const D: usize>(points: &[Point<D>]) -> Vec<[f64; 2]> {
 }
 
 /// One search of `points_sensor` (planar, sensor frame) around `prior` on the field of
-/// `map_points`: the field (to score other poses on) and the best match (None without scan
-/// points in range). The scan matcher's rescue and the wide loop-closure verification both
-/// start here.
+/// `map_points`: the field (to score other poses on) and the best match scoring at least
+/// `min_score` (None without one, or without scan points in range). The scan matcher's rescue
+/// and the wide loop-closure verification both start here.
 pub fn search_around<const D: usize>(
     map_points: &[Point<D>],
     points_sensor: &[[f64; 2]],
     prior: &Rigid<D>,
     params: &CorrelativeParams,
+    min_score: f64,
 ) -> (LikelihoodField, Option<CorrelativeMatch>) {
     let centre = pose2_of(prior);
     let map = map_points.iter().map(|p| [p[0], p[1]]);
     let field = field_for_search(map, points_sensor, &centre, params);
-    let found = search(&field, points_sensor, &centre, params);
+    let found = search_above(&field, points_sensor, &centre, params, min_score);
     (field, found)
 }
 

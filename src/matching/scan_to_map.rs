@@ -307,7 +307,9 @@ impl<const D: usize> ScanToMap<D> {
         let c = &self.params.correlative;
         let points = correlative::planar_points(source);
         let map = self.local_map.field_points();
-        let (field, seed) = correlative::search_around(&map, &points, predicted, c);
+        // No floor: `min_score` applies to the ICP result from the seed, not to the seed.
+        let (field, seed) =
+            correlative::search_around(&map, &points, predicted, c, f64::NEG_INFINITY);
         let seed: Rigid<D> = correlative::rigid_of(&seed?.pose);
         let prior = TranslationPrior {
             position: seed.translation,

@@ -200,3 +200,116 @@ fn block_max_bounds_its_block() {
         }
     }
 }
+
+/// The likelihood of world point `w` by brute force over `map`: exp(−d²/2σ²) of the squared
+/// distance d² between its cell and the nearest map point's cell, 0 beyond 3σ or outside
+/// the square of half-width `half_m` around `centre` (the field's whole area).
+fn likelihood_by_brute_force(
+    map: &[[f64; 2]],
+    w: [f64; 2],
+    centre: [f64; 2],
+    half_m: f64,
+    p: &CorrelativeParams,
+) -> f64 {
+    let n = (2.0 * half_m / p.cell_m).ceil() as i64 + 1;
+    let origin = [centre[0] - half_m, centre[1] - half_m];
+    let cell = |q: [f64; 2]| {
+        (
+            ((q[0] - origin[0]) / p.cell_m).floor() as i64,
+            ((q[1] - origin[1]) / p.cell_m).floor() as i64,
+        )
+    };
+    let inside = |(x, y): (i64, i64)| x >= 0 && y >= 0 && x < n && y < n;
+    let c = cell(w);
+    if !inside(c) {
+        return 0.0;
+    }
+    let d2 = map
+        .iter()
+        .map(|&q| cell(q))
+        .filter(|&q| inside(q))
+        .map(|q| ((q.0 - c.0).pow(2) + (q.1 - c.1).pow(2)) as f64)
+        .fold(f64::INFINITY, f64::min);
+    if d2 > (3.0 * p.sigma_m / p.cell_m).powi(2) {
+        return 0.0;
+    }
+    (-d2 * p.cell_m * p.cell_m / (2.0 * p.sigma_m * p.sigma_m)).exp()
+}
+
+#[test]
+fn a_field_stores_only_the_maps_box_and_scores_like_the_whole_square() {
+    // The room spans [0, 5]²; the square spans [−9, 11]²: most of it is far from every wall.
+    let map = room();
+    let p = CorrelativeParams {
+        bound_levels: 3,
+        ..params()
+    };
+    let (centre, half_m) = ([1.0, 1.0], 10.0);
+    let field = LikelihoodField::new(map.iter().copied(), centre, half_m, &p);
+    let whole = (2.0 * half_m / p.cell_m).ceil() as usize + 1;
+    assert!(
+        field.width * field.height < whole * whole / 3,
+        "{}",
+        field.width
+    );
+    // Points every 7 cm over the square and beyond it, as one scan at the identity.
+    let points: Vec<[f64; 2]> = (0..=340)
+        .flat_map(|i| (0..=340).map(move |j| [-12.0 + 0.07 * i as f64, -12.0 + 0.07 * j as f64]))
+        .collect();
+    let brute: Vec<f64> = points
+        .iter()
+        .map(|&w| likelihood_by_brute_force(&map, w, centre, half_m, &p))
+        .collect();
+    for (i, (&w, &want)) in points.iter().zip(&brute).enumerate().step_by(97) {
+        let got = field.score(
+            &[w],
+            &Pose2 {
+                x: 0.0,
+                y: 0.0,
+                yaw: 0.0,
+            },
+        );
+        assert!(
+            (got - want).abs() < 1e-6,
+            "point {i} {w:?}: {got} against {want}"
+        );
+    }
+    // The mean over all points at once, repeated cells counted once per point.
+    let cells = rotated_cells(
+        &field,
+        &points,
+        &Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        },
+        0.0,
+    );
+    let want = brute.iter().sum::<f64>() / points.len() as f64;
+    assert!((fine_score(&field, &cells, 0, 0) - want).abs() < 1e-6);
+}
+
+#[test]
+fn a_floor_above_the_best_score_finds_nothing_and_one_below_finds_the_best() {
+    let map = room();
+    let truth = Pose2 {
+        x: 1.0,
+        y: 1.0,
+        yaw: 0.1,
+    };
+    let predicted = Pose2 {
+        x: 1.3,
+        y: 0.8,
+        yaw: 0.0,
+    };
+    let scan = scan_from(&truth, &map);
+    let p = CorrelativeParams {
+        bound_levels: 3,
+        ..params()
+    };
+    let field = field_for_search(map.iter().copied(), &scan, &predicted, &p);
+    let best = search(&field, &scan, &predicted, &p).unwrap();
+    let below = search_above(&field, &scan, &predicted, &p, best.score - 1e-9).unwrap();
+    assert_eq!(below, best);
+    assert!(search_above(&field, &scan, &predicted, &p, best.score + 1e-9).is_none());
+}
