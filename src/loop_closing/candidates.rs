@@ -29,12 +29,13 @@ pub struct CandidateConfig {
     /// (0 = `radius_m` only). A pair beyond `radius_m` is *wide*: 2D verifies it from a
     /// correlative search over that radius (`[loop_closure.verification] wide_*`), and keeps
     /// it only with a second view of its loop (`[loop_closure.consistency] wide_support_m`).
-    /// Off by default. Measured with scripts/bench_logs.sh at 0.03, `max_radius_m = 4` and
-    /// `wide_max_runner_up_ratio = 0.87`: orebro-s1 0.78 → 0.19 m, edmonton 0.52 / 0.77 / 0.44
-    /// → 0.50 / 0.64 / 0.42 m, belgioioso-s1 0.25 → 0.21 m, MIT CSAIL 0.441 → 0.424 m, but
-    /// seattle 0.002-0.004 m worse, ACES 0.093 → 0.094 m, and Intel's graph stage 0.3 → 3 s
-    /// (375 wide searches); without the ratio test edmonton-s1 0.52 → 1.33 m (closures aliased
-    /// along corridors that agree with each other).
+    /// 2D: 0.03 up to `max_radius_m = 4`, with `wide_spacing_m = 1` and the verification's
+    /// `wide_max_runner_up_ratio = 0.87`, `wide_min_score = 0.5` (session 16, measured with
+    /// scripts/bench_perturbed.sh against 0 = off: ACES 0.099 → 0.092 m, MIT CSAIL 0.200 →
+    /// 0.191 m, seattle and belgioioso 0.6-2.8 cm better on every seed, the simulations' mean
+    /// 0.183 → 0.179 m, no log more than 7 mm worse, Intel unchanged at 0.069 m and 3.00 →
+    /// 3.15 s). Without the ratio test edmonton-s1 was 0.52 → 1.33 m (README, "wide
+    /// candidates": closures aliased along corridors that agree with each other).
     pub radius_per_m: f64,
     /// Proximity candidates: the grown radius is at most this (m).
     pub max_radius_m: f64,
@@ -44,7 +45,10 @@ pub struct CandidateConfig {
     /// Wide candidates: only from a place at least this far (m, along the trajectory) from
     /// the last place that proposed some, so their searches come every so many metres
     /// whatever the keyframe spacing (0 = from every proximity place). Keyframes 10 cm
-    /// apart would otherwise search the same lost place over and over.
+    /// apart would otherwise search the same lost place over and over: on Intel, 1 m cut
+    /// the wide candidates from 336 to 143 and the run from 3.53 to 3.15 s, while the
+    /// whole table kept the gains of searching from every place to within 1 cm (belgioioso;
+    /// the others within 3 mm).
     pub wide_spacing_m: f64,
 }
 

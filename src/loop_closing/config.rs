@@ -172,9 +172,10 @@ impl Default for LoopClosureConfig {
                 radius_m: 2.0,
                 min_index_gap: 30,
                 max_per_pose: 2,
-                radius_per_m: 0.0,
-                max_radius_m: 2.0,
-                ..CandidateConfig::default()
+                radius_per_m: 0.03,
+                max_radius_m: 4.0,
+                wide_max_per_pose: 0,
+                wide_spacing_m: 1.0,
             },
             verification: VerificationConfig::default(),
             gate: GateConfig::default(),
@@ -262,8 +263,8 @@ impl Default for VerificationConfig {
             wide_window_rad: 0.5,
             wide_angular_step_rad: 0.02,
             wide_cell_m: 0.1,
-            wide_max_runner_up_ratio: 1.0,
-            wide_min_score: 0.0,
+            wide_max_runner_up_ratio: 0.87,
+            wide_min_score: 0.5,
         }
     }
 }
