@@ -8,9 +8,9 @@ use super::{CorrelativeParams, Pose2};
 pub struct LikelihoodField {
     pub(super) cell_m: f64,
     /// World coordinates (m) of the corner of cell (0, 0) of the whole square.
-    pub(super) origin: [f64; 2],
+    origin: [f64; 2],
     /// The square's cell that is the first stored one (the stored box's corner).
-    pub(super) first: (i64, i64),
+    first: (i64, i64),
     /// Stored cells per row and rows (the map's box within the square).
     pub(super) width: usize,
     pub(super) height: usize,
@@ -19,7 +19,7 @@ pub struct LikelihoodField {
     /// bounds[h][x, y] = max of fine over [x, x + s) × [y, y + s), s = `coarse_cells` · 2^h
     /// (clipped at the edges): one grid per level of the branch and bound.
     pub(super) bounds: Vec<Vec<f32>>,
-    pub(super) coarse_cells: usize,
+    coarse_cells: usize,
 }
 
 impl LikelihoodField {
@@ -86,7 +86,7 @@ impl LikelihoodField {
     }
 
     /// Index of the fine cell holding world point `p`, if inside.
-    pub(super) fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
+    fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
         let (cx, cy) = self.cell_coords(p);
         self.index(cx, cy)
     }

@@ -104,8 +104,9 @@ fn brute_force(
     (best, elsewhere)
 }
 
-#[test]
-fn branch_and_bound_equals_brute_force_at_every_depth() {
+/// The room, the truth (1, 1, 0.1 rad), a prediction 0.3 m / 0.2 m / 0.1 rad off it, and
+/// the scan from the truth.
+fn room_seen_off_the_prediction() -> (Vec<[f64; 2]>, Pose2, Pose2, Vec<[f64; 2]>) {
     let map = room();
     let truth = Pose2 {
         x: 1.0,
@@ -118,6 +119,12 @@ fn branch_and_bound_equals_brute_force_at_every_depth() {
         yaw: 0.0,
     };
     let scan = scan_from(&truth, &map);
+    (map, truth, predicted, scan)
+}
+
+#[test]
+fn branch_and_bound_equals_brute_force_at_every_depth() {
+    let (map, truth, predicted, scan) = room_seen_off_the_prediction();
     // 0.85 m: 35 offsets per axis, not a whole number of blocks at any level.
     for bound_levels in 1..=4 {
         let p = CorrelativeParams {
@@ -291,18 +298,7 @@ fn a_field_stores_only_the_maps_box_and_scores_like_the_whole_square() {
 
 #[test]
 fn a_floor_above_the_best_score_finds_nothing_and_one_below_finds_the_best() {
-    let map = room();
-    let truth = Pose2 {
-        x: 1.0,
-        y: 1.0,
-        yaw: 0.1,
-    };
-    let predicted = Pose2 {
-        x: 1.3,
-        y: 0.8,
-        yaw: 0.0,
-    };
-    let scan = scan_from(&truth, &map);
+    let (map, _truth, predicted, scan) = room_seen_off_the_prediction();
     let p = CorrelativeParams {
         bound_levels: 3,
         ..params()
