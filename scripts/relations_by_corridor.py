@@ -17,6 +17,12 @@ room. A relation gets the smaller of its two scans' fractions.
 Wheel odometry does not know whether the robot is in a corridor; scan matching does. An
 estimate whose along-track error grows where the scans carry little along-track information
 was derived from the scans.
+
+A second table splits the short relations by how far the reference's translation lies from the
+odometry's (|reference - odometry|, the odometry's relative translation in the relation's
+frame): the ACES reference sits on a 5 cm lattice around the odometry (0, 5, 7.07 = 5·√2 and
+10 cm to within a millimetre), and the table gives each group's mean translational error of
+the odometry and of gridslam's optimised trajectory.
 """
 import bz2
 import gzip
@@ -27,6 +33,8 @@ import numpy as np
 
 SHORT_S = 2.0  # relations spanning less than this are compared along the track
 BINS = [(0.0, 0.1), (0.1, 0.2), (0.2, 1.01)]
+LATTICE_M = [0.0, 0.05, 0.05 * math.sqrt(2.0), 0.10]  # reference - odometry steps
+LATTICE_TOLERANCE_M = 0.001
 
 
 def open_text(path):
@@ -80,6 +88,24 @@ def relative_xy(poses, t1, t2):
     return np.array([c * dx + s * dy, -s * dx + c * dy])
 
 
+def lattice_table(r):
+    """Short relations grouped by |reference − odometry| (columns: see main's rows)."""
+    short = r[:, 1] < SHORT_S
+    step = r[:, 7]
+    groups = [(f"{m * 100:.2f} cm", np.abs(step - m) < LATTICE_TOLERANCE_M) for m in LATTICE_M]
+    on_lattice = np.any([g for _, g in groups], axis=0)
+    groups.append(("other", ~on_lattice))
+    print()
+    print("| reference - odometry | short relations | odometry's error m | ours m |")
+    print("|---|---:|---:|---:|")
+    for name, g in groups:
+        s = short & g
+        print(f"| {name} | {s.sum()} | {r[s, 7].mean():.4f} | {r[s, 6].mean():.4f} |")
+    for name, s in (("short", short), ("long", ~short)):
+        print(f"{name} relations ({s.sum()}): odometry {r[s, 7].mean():.4f} m, "
+              f"ours {r[s, 6].mean():.4f} m")
+
+
 def main():
     if len(sys.argv) != 4:
         sys.exit(__doc__.split("\n\n")[1])
@@ -96,6 +122,10 @@ def main():
         if round(t1, 4) not in optimised or round(t2, 4) not in optimised:
             continue
         ours, odo = relative_xy(optimised, t1, t2), relative_xy(odometry, t1, t2)
+        # The relations metric's translational error (Kümmerle et al. 2009) is this norm
+        # expressed in the reference relation's end frame; a rotation keeps the norm.
+        ours_error = float(np.linalg.norm(ours - reference))
+        odo_error = float(np.linalg.norm(odo - reference))
         length = np.linalg.norm(reference)
         along = reference / length if length > 1e-3 else np.array([1.0, 0.0])
         fraction = min(fractions[round(t1, 4)], fractions[round(t2, 4)])
@@ -107,6 +137,8 @@ def main():
                 abs((ours - odo) @ along),
                 abs((ours - reference) @ along),
                 abs((odo - reference) @ along),
+                ours_error,
+                odo_error,
             )
         )
     r = np.array(rows)
@@ -121,6 +153,7 @@ def main():
             f"| {lo:.1f}-{min(hi, 1.0):.1f} | {b.sum()} | {r[b, 2].mean():.4f} | {s.sum()} | "
             f"{r[s, 3].mean():.4f} | {r[s, 4].mean():.4f} | {r[s, 5].mean():.4f} |"
         )
+    lattice_table(r)
 
 
 if __name__ == "__main__":
