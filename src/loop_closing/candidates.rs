@@ -34,8 +34,8 @@ pub struct CandidateConfig {
     /// scripts/bench_perturbed.sh against 0 = off: ACES 0.099 → 0.092 m, MIT CSAIL 0.200 →
     /// 0.191 m, seattle and belgioioso 0.6-2.8 cm better on every seed, the simulations' mean
     /// 0.183 → 0.179 m, no log more than 7 mm worse, Intel unchanged at 0.069 m and 3.00 →
-    /// 3.15 s). Without the ratio test edmonton-s1 was 0.52 → 1.33 m (README, "wide
-    /// candidates": closures aliased along corridors that agree with each other).
+    /// 3.15 s). Without the ratio test edmonton-s1 was 0.52 → 1.33 m (docs/EXPERIMENTS.md,
+    /// "wide candidates": closures aliased along corridors that agree with each other).
     pub radius_per_m: f64,
     /// Proximity candidates: the grown radius is at most this (m).
     pub max_radius_m: f64,
