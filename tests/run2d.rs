@@ -7,6 +7,8 @@ use common::{gridslam, run};
 
 use gridslam::base::tum::read_tum;
 use gridslam::eval::relations::{RelationsReport, evaluate, read_relations};
+use gridslam::graph::g2o::read_g2o;
+use gridslam::graph::{Edge, Se2};
 use std::path::{Path, PathBuf};
 
 fn relations_of(trajectory: &Path, relations: &Path) -> RelationsReport {
@@ -143,8 +145,13 @@ fn intel_runs_all_scans_into_maps() {
     // (`closure_information_from_normals`): the lab's corridors give closures that hardly
     // measure along them, its rooms closures that measure both ways (measured: 29 % and 30 %
     // of 904), and each keeps the configured total, trace 2 / σ² (σ = 3 cm).
-    let g2o = std::fs::read_to_string(out.join("posegraph.g2o")).unwrap();
-    let ratios: Vec<f64> = g2o.lines().filter_map(closure_eigenvalue_ratio).collect();
+    let graph = read_g2o::<Se2>(&out.join("posegraph.g2o")).unwrap().graph;
+    let ratios: Vec<f64> = graph
+        .edges
+        .iter()
+        .filter(|e| e.to != e.from + 1)
+        .map(closure_eigenvalue_ratio)
+        .collect();
     assert_eq!(
         ratios.len() as u64,
         report["loop_closures"]["accepted"].as_u64().unwrap()
@@ -164,29 +171,22 @@ fn intel_runs_all_scans_into_maps() {
     );
 }
 
-/// For a closure edge of a 2D `posegraph.g2o` line (not between consecutive nodes), the ratio
-/// of the smaller to the larger eigenvalue of its translation information, after checking
-/// that the block is positive definite with trace 2 / (3 cm)².
-fn closure_eigenvalue_ratio(line: &str) -> Option<f64> {
-    let f: Vec<&str> = line.split_whitespace().collect();
-    if f.first() != Some(&"EDGE_SE2") {
-        return None;
-    }
-    let (from, to): (usize, usize) = (f[1].parse().unwrap(), f[2].parse().unwrap());
-    if to == from + 1 {
-        return None;
-    }
-    let info: Vec<f64> = f[6..12].iter().map(|v| v.parse().unwrap()).collect();
-    let (xx, xy, yy) = (info[0], info[1], info[3]);
-    let trace = xx + yy;
+/// For a closure edge of a 2D pose graph, the ratio of the smaller to the larger eigenvalue of
+/// its translation information, after checking that the block is positive definite with trace
+/// 2 / (3 cm)².
+fn closure_eigenvalue_ratio(edge: &Edge<Se2>) -> f64 {
+    let translation = edge.information.fixed_view::<2, 2>(0, 0).into_owned();
+    let trace = translation.trace();
     assert!(
         (trace - 2.0 / 0.03f64.powi(2)).abs() < 1e-6 * trace,
-        "{line}"
+        "{} -> {}: {translation}",
+        edge.from,
+        edge.to
     );
-    let gap = ((xx - yy).powi(2) + 4.0 * xy * xy).sqrt();
-    let (small, large) = ((trace - gap) / 2.0, (trace + gap) / 2.0);
-    assert!(small > 0.0, "{line}");
-    Some(small / large)
+    let eigenvalues = translation.symmetric_eigenvalues();
+    let (small, large) = (eigenvalues.min(), eigenvalues.max());
+    assert!(small > 0.0, "{} -> {}: {translation}", edge.from, edge.to);
+    small / large
 }
 
 /// The first `lines` lines of the ACES log, as a plain `.clf`.
