@@ -34,19 +34,11 @@ impl LikelihoodField {
         let cell_m = params.cell_m;
         let n = (2.0 * half_m / cell_m).ceil() as usize + 1;
         let coarse_cells = params.coarse_cells.max(1);
-        let mut field = Self {
-            cell_m,
-            origin: [centre[0] - half_m, centre[1] - half_m],
-            first: (0, 0),
-            width: n,
-            height: n,
-            fine: Vec::new(),
-            bounds: Vec::new(),
-            coarse_cells,
-        };
+        let origin = [centre[0] - half_m, centre[1] - half_m];
+        let in_square = |c: i64| c >= 0 && (c as usize) < n;
         let occupied_cells: Vec<(i64, i64)> = map_points
-            .map(|p| field.cell_coords(p))
-            .filter(|&(cx, cy)| field.index(cx, cy).is_some())
+            .map(|p| cell_coords(origin, cell_m, p))
+            .filter(|&(cx, cy)| in_square(cx) && in_square(cy))
             .collect();
         // Cells farther than 3σ from every map point are 0, and so is every bound of a block
         // made of them alone: the field only stores the map points' bounding box, padded by
@@ -58,26 +50,31 @@ impl LikelihoodField {
             padded_span(occupied_cells.iter().map(|c| c.0), reach, top_block, n),
             padded_span(occupied_cells.iter().map(|c| c.1), reach, top_block, n),
         );
-        // Cells keep the square's numbering (from its corner, as the map points were
-        // binned): a point's cell does not depend on how much of the square is stored.
-        field.first = (x_cells.start as i64, y_cells.start as i64);
         let (w, h) = (x_cells.len(), y_cells.len());
-        (field.width, field.height) = (w, h);
         let mut occupied = vec![false; w * h];
         for (cx, cy) in occupied_cells {
             let (x, y) = (cx - x_cells.start as i64, cy - y_cells.start as i64);
             occupied[y as usize * w + x as usize] = true;
         }
         let d2 = squared_distance_transform(&occupied, w, h);
-        field.fine = likelihood_of(&d2, cell_m, params.sigma_m);
-        field.bounds = vec![block_max(&field.fine, w, h, coarse_cells)];
+        let fine = likelihood_of(&d2, cell_m, params.sigma_m);
+        let mut bounds = vec![block_max(&fine, w, h, coarse_cells)];
         for level in 1..params.bound_levels.max(1) {
-            let half = field.block_cells(level - 1) as usize;
-            field
-                .bounds
-                .push(doubled_max(&field.bounds[level - 1], w, h, half));
+            let half = coarse_cells << (level - 1);
+            bounds.push(doubled_max(&bounds[level - 1], w, h, half));
         }
-        field
+        Self {
+            cell_m,
+            origin,
+            // Cells keep the square's numbering (from its corner, as the map points were
+            // binned): a point's cell does not depend on how much of the square is stored.
+            first: (x_cells.start as i64, y_cells.start as i64),
+            width: w,
+            height: h,
+            fine,
+            bounds,
+            coarse_cells,
+        }
     }
 
     /// Fine cells per side of a block at bound level `h`.
@@ -92,10 +89,7 @@ impl LikelihoodField {
     }
 
     pub(super) fn cell_coords(&self, p: [f64; 2]) -> (i64, i64) {
-        (
-            ((p[0] - self.origin[0]) / self.cell_m).floor() as i64,
-            ((p[1] - self.origin[1]) / self.cell_m).floor() as i64,
-        )
+        cell_coords(self.origin, self.cell_m, p)
     }
 
     /// The stored index of the square's cell (cx, cy), if stored.
@@ -120,6 +114,14 @@ impl LikelihoodField {
             .sum();
         sum / points_sensor.len() as f64
     }
+}
+
+/// The cell (of the square whose corner is `origin`, cells of `cell_m` m) holding `p`.
+fn cell_coords(origin: [f64; 2], cell_m: f64, p: [f64; 2]) -> (i64, i64) {
+    (
+        ((p[0] - origin[0]) / cell_m).floor() as i64,
+        ((p[1] - origin[1]) / cell_m).floor() as i64,
+    )
 }
 
 /// Squared distance (cells²) from every cell to the nearest occupied one: Felzenszwalb and
