@@ -27,7 +27,6 @@ fn wall(a: [f64; 2], b: [f64; 2], out: &mut Vec<Point<2>>) {
 /// a 0.5 m pillar in room (i, j) offset by (i, j) / 4 m so no two rooms look alike.
 fn office(rooms: usize, size_m: f64) -> Vec<Point<2>> {
     let mut points = Vec::new();
-    let extent = rooms as f64 * size_m;
     for k in 0..=rooms {
         let c = k as f64 * size_m;
         for r in 0..rooms {
@@ -53,7 +52,6 @@ fn office(rooms: usize, size_m: f64) -> Vec<Point<2>> {
             wall([x, y], [x, y + 0.5], &mut points);
         }
     }
-    assert!(extent > 0.0);
     points
 }
 
