@@ -132,11 +132,19 @@ pub struct EdgeConfig {
     /// let the odometry chain win.
     pub closure_kernel_widening: f64,
     /// 2D: also constrain consecutive keyframes by the wheel odometry (a second edge beside
-    /// ICP's).
+    /// ICP's), as the front-end predicted with it: through its online calibration. On by
+    /// default for the translation only (`wheel_sigma_rad` 1 rad): the wheels measure the
+    /// distance driven independently of the scans, which slide along walls and repeat
+    /// their seed where the map is thin, while their heading is what Intel's and MIT
+    /// CSAIL's odometry gets wrong. Measured with scripts/bench_perturbed.sh (session 18):
+    /// simulations 0.179 → 0.173 m, none worse; ACES relations 0.0438 → 0.0435 m; Intel
+    /// 0.069 → 0.070 m, MIT CSAIL 0.191 → 0.193 m (within their spread).
     pub wheel_odometry_edges: bool,
     /// 2D: standard deviation (m) of wheel-odometry edges' translation.
     pub wheel_sigma_m: f64,
-    /// 2D: standard deviation (rad) of wheel-odometry edges' rotation.
+    /// 2D: standard deviation (rad) of wheel-odometry edges' rotation (1 rad: the heading
+    /// is left to the scans; heading edges of 0.01 rad, translation 1 m, made edmonton-s1
+    /// 0.583 → 0.649 m in one run).
     pub wheel_sigma_rad: f64,
     /// 2D: Cauchy kernel width on wheel-odometry edges, in units of their standard deviation.
     pub wheel_kernel_width: f64,
@@ -153,6 +161,12 @@ pub struct EdgeConfig {
     /// off for KITTI, where it was not measured (the shared KITTI runs, 16 and 10 frames, close
     /// no loop).
     pub closure_information_from_normals: bool,
+    /// 2D: shape each chain edge's translation information by the newer keyframe scan's own
+    /// walls the same way (`odometry_sigma_m` across walls facing every way, 10× that along
+    /// a corridor): the front-end's point-to-point ICP slides along walls as well, so its
+    /// step along a corridor is the seed's, and the wheels' edges (`wheel_odometry_edges`)
+    /// and the closures should set it instead.
+    pub chain_information_from_normals: bool,
 }
 
 impl Default for LoopClosureConfig {
@@ -289,12 +303,13 @@ impl Default for EdgeConfig {
             closure_sigma_rad: 0.01,
             closure_kernel_width: 3.0,
             closure_kernel_widening: 10.0,
-            wheel_odometry_edges: false,
+            wheel_odometry_edges: true,
             wheel_sigma_m: 0.05,
-            wheel_sigma_rad: 0.02,
+            wheel_sigma_rad: 1.0,
             wheel_kernel_width: 1.0,
             wheel_offsets_between_keyframes: false,
             closure_information_from_normals: true,
+            chain_information_from_normals: false,
         }
     }
 }

@@ -459,24 +459,37 @@ fn measured_directions<const D: usize>(
     Some(rotation.transpose() * in_older * rotation)
 }
 
-/// The share of the isotropic translation information every direction of a closure keeps
+/// The share of the isotropic translation information every direction of an edge keeps
 /// however little its registration measured it (1 %: σ at most ×10), so the information stays
 /// positive definite (a perfect corridor would otherwise leave a zero eigenvalue).
 const MIN_DIRECTION_SHARE: f64 = 0.01;
 
-/// A closure's information: `closure_sigma_m` / `closure_sigma_rad` on the diagonal, its
-/// translation block shaped by the directions measured M when known: D · M' / σ² with M' =
-/// (1 − s) M + s I/D ([`MIN_DIRECTION_SHARE`] s), so surfaces facing every way, M = I/D, give
-/// the isotropic information.
+/// A closure's information: [`shaped_information`] with `closure_sigma_m` / `closure_sigma_rad`.
 fn closure_information<G: PoseGroup, const D: usize>(
     measured_directions: Option<&nalgebra::SMatrix<f64, D, D>>,
     edges: &EdgeConfig,
 ) -> G::Information {
-    let isotropic = G::isotropic_information(edges.closure_sigma_m, edges.closure_sigma_rad);
+    shaped_information::<G, D>(
+        measured_directions,
+        edges.closure_sigma_m,
+        edges.closure_sigma_rad,
+    )
+}
+
+/// An edge's information: `sigma_m` / `sigma_rad` on the diagonal, its translation block
+/// shaped by the directions measured M (trace 1) when known: D · M' / σ² with M' =
+/// (1 − s) M + s I/D ([`MIN_DIRECTION_SHARE`] s), so surfaces facing every way, M = I/D, give
+/// the isotropic information.
+pub(super) fn shaped_information<G: PoseGroup, const D: usize>(
+    measured_directions: Option<&nalgebra::SMatrix<f64, D, D>>,
+    sigma_m: f64,
+    sigma_rad: f64,
+) -> G::Information {
+    let isotropic = G::isotropic_information(sigma_m, sigma_rad);
     let Some(directions) = measured_directions else {
         return isotropic;
     };
-    let translation_scale = D as f64 / (edges.closure_sigma_m * edges.closure_sigma_m);
+    let translation_scale = D as f64 / (sigma_m * sigma_m);
     G::information_from_fn(|r, c| {
         if r < D && c < D {
             let floor = if r == c {

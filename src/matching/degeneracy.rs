@@ -28,11 +28,26 @@ pub fn information_fraction_along(scan_points: &[Point<2>], direction: &Vector2<
 /// Σ n nᵀ over the unit normals of the scan, each from the chord between its two beam
 /// neighbours (skipped where they are more than [`MAX_NEIGHBOUR_GAP_M`] apart).
 fn normal_tensor(scan_points: &[Point<2>]) -> Matrix2<f64> {
+    scan_normals(scan_points)
+        .map(|normal| normal * normal.transpose())
+        .fold(Matrix2::zeros(), |sum, nn| sum + nn)
+}
+
+fn scan_normals(scan_points: &[Point<2>]) -> impl Iterator<Item = Vector2<f64>> + '_ {
     scan_points
         .windows(3)
         .filter_map(|w| chord_normal(&w[0], &w[2]))
-        .map(|normal| normal * normal.transpose())
-        .fold(Matrix2::zeros(), |sum, nn| sum + nn)
+}
+
+/// The translation directions a scan's own walls measure, in its frame: the mean of n nᵀ
+/// over its beam normals (trace 1, as [`matched_normal_tensor`]'s); None with fewer than
+/// [`MIN_NORMALS`] normals. Read from the scan alone, so it is what scan matching against
+/// a map of the same walls can measure (the map may see more).
+pub fn scan_normal_directions(scan_points: &[Point<2>]) -> Option<Matrix2<f64>> {
+    let (sum, count) = scan_normals(scan_points).fold((Matrix2::zeros(), 0usize), |(s, n), v| {
+        (s + v * v.transpose(), n + 1)
+    });
+    (count >= MIN_NORMALS).then(|| sum / count as f64)
 }
 
 /// The unit normal of the surface through a point whose beam neighbours are `before` and
@@ -190,6 +205,20 @@ mod tests {
         assert!((along - 0.5).abs() < 0.01, "{along}");
         let diagonal = Vector2::new(1.0, 1.0).normalize();
         assert!((information_fraction_along(&scan, &diagonal) - 0.5).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_scans_own_directions_are_its_normals_mean_tensor() {
+        let corridor = scan_normal_directions(&corridor()).unwrap();
+        assert!(
+            (corridor - Matrix2::new(0.0, 0.0, 0.0, 1.0)).norm() < 1e-9,
+            "{corridor}"
+        );
+        let room = scan_normal_directions(&square_room()).unwrap();
+        assert!((room.trace() - 1.0).abs() < 1e-9);
+        assert!((room - Matrix2::identity() / 2.0).norm() < 0.01, "{room}");
+        let isolated: Vec<Point<2>> = (0..30).map(|k| Vector2::new(k as f64, 0.0)).collect();
+        assert_eq!(scan_normal_directions(&isolated), None);
     }
 
     #[test]

@@ -123,7 +123,7 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
                 true => Some(close_loops_2d(
                     &scans_robot,
                     &matched.poses,
-                    &odometry,
+                    &matched.odometry_calibrated,
                     loop_config,
                     preverified,
                 )?),
@@ -142,6 +142,7 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
         odometry_correction,
         correlative_searches,
         correlative_seeds,
+        odometry_calibrated: _,
     } = matched;
     timer.stop();
 
@@ -212,6 +213,9 @@ pub struct MatchedScans {
     /// Scans for which the correlative search ran, and those registered from its pose.
     pub correlative_searches: usize,
     pub correlative_seeds: usize,
+    /// `T_world_robot` per scan by the wheel odometry alone, each increment corrected by the
+    /// calibration as it stood when the front-end predicted with it.
+    pub odometry_calibrated: Vec<Rigid2>,
 }
 
 /// Refuses scans that cannot be placed in time: several scans, all with one time stamp.
@@ -259,11 +263,19 @@ pub fn match_scans(
     // The last scan whose pose was measured (registered, or the first), the start of the
     // interval the calibration learns from next.
     let mut last_measured: Option<usize> = None;
+    let mut odometry_calibrated: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
     for (i, scan) in scans_robot.iter().enumerate() {
-        let predicted = match i {
-            0 => odometry[0],
-            _ => poses[i - 1].compose(&calibration.correct(&odometry[i - 1].between(&odometry[i]))),
+        let (predicted, calibrated) = match i {
+            0 => (odometry[0], odometry[0]),
+            _ => {
+                let step = calibration.correct(&odometry[i - 1].between(&odometry[i]));
+                (
+                    poses[i - 1].compose(&step),
+                    odometry_calibrated[i - 1].compose(&step),
+                )
+            }
         };
+        odometry_calibrated.push(calibrated);
         matcher
             .reserve_for_scan(scan, &predicted)
             .map_err(|e| grid_too_large(i, &predicted, &e))?;
@@ -294,6 +306,7 @@ pub fn match_scans(
         odometry_correction: *calibration.correction(),
         correlative_searches,
         correlative_seeds,
+        odometry_calibrated,
     })
 }
 
