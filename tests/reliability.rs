@@ -368,3 +368,40 @@ fn icp_says_when_it_stopped_at_the_cap() {
     let converged = run_view("1", false);
     assert!(!converged.contains("did not converge"), "{converged}");
 }
+
+#[test]
+fn a_log_whose_odometry_never_moves_is_run_with_a_warning_and_flagged_in_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let lines = aces_lines(3000);
+    // Every laser and odometry pose of every FLASER line zeroed: a log without odometry.
+    let log = write_log(dir.path(), "still.clf", &lines, |_, f| {
+        let n = beams(f);
+        for field in &mut f[2 + n..2 + n + 6] {
+            *field = "0".into();
+        }
+    });
+    let out = dir.path().join("out");
+    // Without --quiet: the warning is one of the run's notices.
+    let o = gridslam(&[os("run"), log.as_os_str(), os("--out"), out.as_os_str()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("still.clf: warning: the odometry never moves"),
+        "{stderr}"
+    );
+    let report = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+    };
+    assert_eq!(report(&out)["odometry_moves"], false);
+    let clean = write_log(dir.path(), "clean.clf", &lines, |_, _| {});
+    let clean_out = dir.path().join("clean");
+    let o = gridslam(&[
+        os("run"),
+        clean.as_os_str(),
+        os("--out"),
+        clean_out.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("never moves"));
+    assert_eq!(report(&dir.path().join("clean"))["odometry_moves"], true);
+}

@@ -28,6 +28,14 @@ pub fn process_dataset(
     progress: bool,
 ) -> Result<SlamRun> {
     let mut run = slam(&data, config, &mut timer)?;
+    if progress && run.report.extra.get("odometry_moves") == Some(&false.into()) {
+        eprintln!(
+            "{}: warning: the odometry never moves, so no scan is registered and every scan \
+             stays at the first pose (the 2D pipeline predicts from wheel odometry; a log \
+             without it is not supported)",
+            data.path.display()
+        );
+    }
     run.best_texture = timer.time("texture", || write_textures(&run, config, dir, progress))?;
     timer.time("outputs", || write_outputs(&run, dir))?;
     let (stages, total_seconds) = timer.finish();
@@ -163,6 +171,12 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
     report
         .extra
         .insert("odometry_jumps".into(), odometry_jumps.into());
+    // A log without odometry (zeros in every odometry field) leaves every scan at the first
+    // pose, as registration waits for the prediction to move: say so rather than map nothing.
+    let odometry_moves = odometry.windows(2).any(|w| w[0] != w[1]);
+    report
+        .extra
+        .insert("odometry_moves".into(), odometry_moves.into());
     if config.matching.correlative.enabled {
         report.extra.insert(
             "correlative".into(),
