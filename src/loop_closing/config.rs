@@ -250,6 +250,8 @@ impl LoopClosureConfig {
                 // Not measured on KITTI (the shared runs close no loop): its closures keep
                 // the isotropic information.
                 closure_information_from_normals: false,
+                // No wheels: the KITTI graph has the chain and the closures only.
+                wheel_odometry_edges: false,
                 ..EdgeConfig::default()
             },
             optimizer: OptimizerConfig::default(),
