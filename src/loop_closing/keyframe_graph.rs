@@ -114,35 +114,7 @@ fn add_wheel_edges(
 mod tests {
     use super::*;
     use crate::graph::{OptimizerConfig, optimize};
-    use nalgebra::Vector2;
-
-    /// Points every 5 cm, in beam order, on the segment a → b (robot frame).
-    fn wall(a: [f64; 2], b: [f64; 2]) -> Vec<Point<2>> {
-        let (a, b) = (Vector2::new(a[0], a[1]), Vector2::new(b[0], b[1]));
-        let n = ((b - a).norm() / 0.05) as usize;
-        (0..=n)
-            .map(|k| a + (b - a) * (k as f64 / n as f64))
-            .collect()
-    }
-
-    /// What a robot in a corridor along its x axis sees: two walls 1 m either side.
-    fn corridor_scan() -> Vec<Point<2>> {
-        let mut scan = wall([-5.0, 1.0], [5.0, 1.0]);
-        scan.extend(wall([5.0, -1.0], [-5.0, -1.0]));
-        scan
-    }
-
-    /// What it sees in a 4 m square room around it.
-    fn room_scan() -> Vec<Point<2>> {
-        let c = [
-            [-2.0, -2.0],
-            [2.0, -2.0],
-            [2.0, 2.0],
-            [-2.0, 2.0],
-            [-2.0, -2.0],
-        ];
-        c.windows(2).flat_map(|w| wall(w[0], w[1])).collect()
-    }
+    use crate::matching::degeneracy::scenes::{corridor, square_room};
 
     /// The last of five keyframes 0.3 m apart along x by the wheels, which ICP placed only
     /// 0.2 m apart (and 1 cm to the left each), after optimising the chain shaped by `scan`'s
@@ -172,7 +144,7 @@ mod tests {
 
     #[test]
     fn along_a_corridor_the_wheels_set_the_step_and_across_it_the_scans_do() {
-        let corridor = last_keyframe_seen_in(corridor_scan());
+        let corridor = last_keyframe_seen_in(corridor());
         // Along: chain σ 0.2 m (10 × 2 cm, unmeasured) against the wheels' 5 cm: 16 : 1.
         let along_per_step = 0.2 + 0.1 * 16.0 / 17.0;
         assert!(
@@ -185,7 +157,7 @@ mod tests {
             "{corridor:?}"
         );
         // In a room the walls measure both ways: ICP's steps win along x as well.
-        let room = last_keyframe_seen_in(room_scan());
+        let room = last_keyframe_seen_in(square_room());
         assert!((room.translation.x - 0.8).abs() < 0.1, "{room:?}");
         assert!(
             room.translation.x < corridor.translation.x - 0.2,

@@ -144,12 +144,14 @@ fn surface_normal<const D: usize>(points: &[&Point<D>]) -> Option<SVector<f64, D
     })
 }
 
+/// Scans of simple scenes in beam order, for tests here and of the graph's use of normals.
 #[cfg(test)]
-mod tests {
-    use super::*;
+pub(crate) mod scenes {
+    use crate::geometry::Point;
+    use nalgebra::Vector2;
 
     /// Points every `step_m` along the segment a → b.
-    fn wall(a: [f64; 2], b: [f64; 2], step_m: f64) -> Vec<Point<2>> {
+    pub fn wall(a: [f64; 2], b: [f64; 2], step_m: f64) -> Vec<Point<2>> {
         let (a, b) = (Vector2::new(a[0], a[1]), Vector2::new(b[0], b[1]));
         let n = ((b - a).norm() / step_m) as usize;
         (0..=n)
@@ -158,22 +160,14 @@ mod tests {
     }
 
     /// Two walls along x, 1 m either side, sampled every 5 cm in beam order.
-    fn corridor() -> Vec<Point<2>> {
+    pub fn corridor() -> Vec<Point<2>> {
         let mut scan = wall([-10.0, 1.0], [10.0, 1.0], 0.05);
         scan.extend(wall([10.0, -1.0], [-10.0, -1.0], 0.05));
         scan
     }
 
-    /// [`corridor`] with every point moved by (dx, dy) m.
-    fn corridor_moved_by(dx: f64, dy: f64) -> Vec<Point<2>> {
-        corridor()
-            .iter()
-            .map(|p| p + Vector2::new(dx, dy))
-            .collect()
-    }
-
     /// A 4 m square room around the origin, sampled every 5 cm in beam order.
-    fn square_room() -> Vec<Point<2>> {
+    pub fn square_room() -> Vec<Point<2>> {
         let corners = [
             [-2.0, -2.0],
             [2.0, -2.0],
@@ -184,6 +178,20 @@ mod tests {
         corners
             .windows(2)
             .flat_map(|c| wall(c[0], c[1], 0.05))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::scenes::{corridor, square_room, wall};
+    use super::*;
+
+    /// [`corridor`] with every point moved by (dx, dy) m.
+    fn corridor_moved_by(dx: f64, dy: f64) -> Vec<Point<2>> {
+        corridor()
+            .iter()
+            .map(|p| p + Vector2::new(dx, dy))
             .collect()
     }
 

@@ -28,7 +28,7 @@ pub fn process_dataset(
     progress: bool,
 ) -> Result<SlamRun> {
     let mut run = slam(&data, config, &mut timer)?;
-    if progress && run.report.extra.get("odometry_moves") == Some(&false.into()) {
+    if progress && !odometry_moves(&run.odometry) {
         eprintln!(
             "{}: warning: the odometry never moves, so no scan is registered and every scan \
              stays at the first pose (the 2D pipeline predicts from wheel odometry; a log \
@@ -171,12 +171,9 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
     report
         .extra
         .insert("odometry_jumps".into(), odometry_jumps.into());
-    // A log without odometry (zeros in every odometry field) leaves every scan at the first
-    // pose, as registration waits for the prediction to move: say so rather than map nothing.
-    let odometry_moves = odometry.windows(2).any(|w| w[0] != w[1]);
     report
         .extra
-        .insert("odometry_moves".into(), odometry_moves.into());
+        .insert("odometry_moves".into(), odometry_moves(&odometry).into());
     if config.matching.correlative.enabled {
         report.extra.insert(
             "correlative".into(),
@@ -322,6 +319,13 @@ pub fn match_scans(
         correlative_seeds,
         odometry_calibrated,
     })
+}
+
+/// False for a log without odometry (zeros in every odometry field): registration waits for
+/// the prediction to move, so every scan stays at the first pose, which the run must say
+/// rather than map nothing.
+fn odometry_moves(odometry: &[Rigid2]) -> bool {
+    odometry.windows(2).any(|w| w[0] != w[1])
 }
 
 fn xy(poses: &[Rigid2]) -> Vec<[f64; 2]> {
