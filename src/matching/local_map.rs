@@ -64,7 +64,8 @@ impl<const D: usize> LocalMap<D> {
         let v = &params.voxels;
         let map = VoxelMap::new(v.map_voxel_m, v.max_points_per_voxel)
             .with_min_point_spacing(v.map_min_point_spacing_m)
-            .with_max_age(v.max_age_keyframes as u64);
+            .with_max_age(v.max_age_keyframes as u64)
+            .with_max_age_m(v.max_age_m);
         let upkeep = Upkeep {
             local_map_radius_m: v.local_map_radius_m,
             full_rebuild_keyframes: params.keyframes.full_rebuild_keyframes.max(1),
@@ -220,7 +221,7 @@ impl<const D: usize> LocalMapIndex<D> for KdTreeIndex<D> {
     type Target = TwoTierTarget<D>;
 
     fn insert_keyframe(&mut self, points_world: &[Point<D>], sensor_world: &Point<D>) {
-        self.map.add_points(points_world);
+        self.map.add_keyframe(points_world, sensor_world, None);
         let due = self.upkeep.full_rebuild_due();
         // The first keyframe builds the full tree whatever the count says.
         match self.target.take() {
@@ -263,7 +264,7 @@ impl<const D: usize> LocalMapIndex<D> for VoxelNeighbourhoodIndex<D> {
     type Target = VoxelMap<D>;
 
     fn insert_keyframe(&mut self, points_world: &[Point<D>], sensor_world: &Point<D>) {
-        self.map.add_points(points_world);
+        self.map.add_keyframe(points_world, sensor_world, None);
         self.map.prune(sensor_world, self.upkeep.local_map_radius_m);
     }
 
@@ -292,7 +293,8 @@ impl<const D: usize> LocalMapIndex<D> for DenseGridIndex<D> {
 
     fn insert_keyframe(&mut self, points_world: &[Point<D>], sensor_world: &Point<D>) {
         let mut kept = Vec::with_capacity(points_world.len());
-        self.map.add_points_into(points_world, Some(&mut kept));
+        self.map
+            .add_keyframe(points_world, sensor_world, Some(&mut kept));
         self.grid.extend(&kept);
         if self.upkeep.full_rebuild_due()
             && self.map.prune(sensor_world, self.upkeep.local_map_radius_m)

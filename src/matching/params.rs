@@ -83,6 +83,18 @@ pub struct VoxelParams {
     /// CARMEN log gave 0.058 m, and at 100 the CARMEN log 0.438 m: the front-end then rests
     /// on the loop closing alone.
     pub max_age_keyframes: usize,
+    /// Map voxels first filled more than this far back along the path (m) are dropped at
+    /// the next upkeep (0 = never): the same forgetting as `max_age_keyframes`, in metres
+    /// travelled, so that it means the same on logs whose keyframes are 7 cm apart (Intel:
+    /// 200 keyframes are 14 m) and on logs whose keyframes are a metre apart (200 are
+    /// 110-190 m). Off by default: measured with scripts/bench_perturbed.sh (session 19)
+    /// at 30 / 45 / 60 / 80 / 100 m, the raw logs gain (at 60: ACES relations 0.0435 →
+    /// 0.0423 m, MIT CSAIL 0.193 → 0.177 m, Intel 0.070 → 0.069 m), but acapulco, which
+    /// ends where it began, loses the front-end's own closing of that loop: the old map is
+    /// gone when the robot returns, its last scans drift metres off, and the loop closing
+    /// found 5 closures instead of 20 (held-out seeds 4-9 at 45 m: worse on all six; at 60
+    /// m, acapulco-s9 0.138 → 0.320 m).
+    pub max_age_m: f64,
 }
 
 impl Default for VoxelParams {
@@ -96,6 +108,7 @@ impl Default for VoxelParams {
             two_stage_downsampling: false,
             map_min_point_spacing_m: 0.0,
             max_age_keyframes: 0,
+            max_age_m: 0.0,
         }
     }
 }

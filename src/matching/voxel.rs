@@ -175,6 +175,13 @@ pub struct VoxelMap<const D: usize> {
     /// [`VoxelMap::prune`] also drops voxels first filled more than this many insertions
     /// ([`VoxelMap::add_points`] calls, one per keyframe) before the latest; 0 = never.
     pub max_age_insertions: u64,
+    /// [`VoxelMap::prune`] also drops voxels first filled more than this far (m, along the
+    /// path of the sensor positions given to [`VoxelMap::add_keyframe`]) before the latest
+    /// insertion; 0 = never.
+    pub max_age_m: f64,
+    /// The sensor's path length (m) at each insertion so far.
+    odometer_m: Vec<f64>,
+    last_sensor: Option<Point<D>>,
     /// Voxel key → index into `cells`.
     index: HashMap<VoxelKey<D>, usize, FixedState>,
     /// Voxels in first-insertion order, each with its points: iterating the map needs no
@@ -191,6 +198,9 @@ impl<const D: usize> VoxelMap<D> {
             max_points_per_voxel,
             min_point_spacing_m: 0.0,
             max_age_insertions: 0,
+            max_age_m: 0.0,
+            odometer_m: Vec::new(),
+            last_sensor: None,
             index: HashMap::with_hasher(FixedState::default()),
             cells: Vec::new(),
             insertions: 0,
@@ -207,6 +217,31 @@ impl<const D: usize> VoxelMap<D> {
     pub fn with_max_age(mut self, max_age_insertions: u64) -> Self {
         self.max_age_insertions = max_age_insertions;
         self
+    }
+
+    /// The same map with [`VoxelMap::max_age_m`] set.
+    pub fn with_max_age_m(mut self, max_age_m: f64) -> Self {
+        self.max_age_m = max_age_m;
+        self
+    }
+
+    /// [`VoxelMap::add_points_into`] for a keyframe seen from `sensor_world`, whose
+    /// position also advances the odometer [`VoxelMap::max_age_m`] counts in.
+    pub fn add_keyframe(
+        &mut self,
+        points_world: &[Point<D>],
+        sensor_world: &Point<D>,
+        kept: Option<&mut Vec<Point<D>>>,
+    ) {
+        let step_m = self
+            .last_sensor
+            .map_or(0.0, |last| last.metric_distance(sensor_world));
+        let odometer_m = self.odometer_m.last().copied().unwrap_or(0.0) + step_m;
+        self.last_sensor = Some(*sensor_world);
+        // Insertions that came without a sensor position count as not moving.
+        self.odometer_m
+            .resize(self.insertions as usize + 1, odometer_m);
+        self.add_points_into(points_world, kept);
     }
 
     pub fn is_empty(&self) -> bool {
@@ -262,6 +297,16 @@ impl<const D: usize> VoxelMap<D> {
         let oldest_kept = match self.max_age_insertions {
             0 => 0,
             age => self.insertions.saturating_sub(age),
+        };
+        let oldest_kept = match (self.max_age_m > 0.0, self.odometer_m.last()) {
+            (true, Some(&now_m)) => {
+                // Insertion k (1-based) is at odometer_m[k - 1].
+                let first_recent = self
+                    .odometer_m
+                    .partition_point(|&m| m < now_m - self.max_age_m);
+                oldest_kept.max(first_recent as u64 + 1)
+            }
+            _ => oldest_kept,
         };
         let before = self.cells.len();
         self.cells.retain(|c| {
@@ -382,6 +427,37 @@ mod tests {
         assert_eq!(map.points().len(), 3);
         map.prune(&Point::<3>::zeros(), 5.0);
         assert_eq!(map.points().len(), 2);
+    }
+
+    #[test]
+    fn prune_drops_voxels_first_filled_too_far_back_along_the_path() {
+        let origin = Point::<2>::zeros();
+        let mut map = VoxelMap::<2>::new(1.0, 1).with_max_age_m(2.5);
+        // Keyframes seen from sensors 1 m apart along x, each filling its own voxel; the
+        // third is seen twice from the same place (a turn on the spot: no distance).
+        let sensors = [0.0, 1.0, 2.0, 2.0, 3.0];
+        for (k, &x) in sensors.iter().enumerate() {
+            let voxel = [Point::<2>::new(0.5 + k as f64, 5.5)];
+            map.add_keyframe(&voxel, &Point::<2>::new(x, 0.0), None);
+        }
+        // At 3 m travelled, the keyframe seen at 0 m is 3 m back (dropped); the one at 1 m
+        // is 2 m back (kept), however many insertions came since.
+        assert!(map.prune(&origin, 100.0));
+        let xs: Vec<f64> = map.points().iter().map(|p| p.x).collect();
+        assert_eq!(xs, vec![1.5, 2.5, 3.5, 4.5]);
+        // Standing still forgets nothing more.
+        map.add_keyframe(
+            &[Point::<2>::new(9.5, 5.5)],
+            &Point::<2>::new(3.0, 0.0),
+            None,
+        );
+        assert!(!map.prune(&origin, 100.0));
+        // Half a metre on, the keyframe at 1 m is 2.5 m back: still kept (dropped beyond).
+        map.add_keyframe(&[], &Point::<2>::new(3.5, 0.0), None);
+        assert!(!map.prune(&origin, 100.0));
+        map.add_keyframe(&[], &Point::<2>::new(3.6, 0.0), None);
+        assert!(map.prune(&origin, 100.0));
+        assert_eq!(map.len(), 4);
     }
 
     #[test]

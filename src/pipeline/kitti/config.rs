@@ -60,6 +60,7 @@ impl Default for KittiConfig {
                     local_map_radius_m: max_range_m,
                     // KISS-ICP keeps the whole map within range.
                     max_age_keyframes: 0,
+                    max_age_m: 0.0,
                 },
                 // Every scan joins the map.
                 keyframes: KeyframeParams {
