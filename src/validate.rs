@@ -410,6 +410,13 @@ impl Validate for LoopClosureConfig {
             widening,
             "a finite number >= 1 (1 = off)",
         )?;
+        let spread = edges.chain_rotation_fit_spread;
+        e.require(
+            spread.is_finite() && spread >= 1.0,
+            "chain_rotation_fit_spread",
+            spread,
+            "a finite number >= 1 (1 = off)",
+        )?;
         let o = s.sub("optimizer");
         let o = Section(&o);
         let opt = &self.optimizer;
@@ -582,6 +589,13 @@ mod tests {
         assert!(
             e.starts_with("[loop_closure.gate] min_inlier_fraction = 1.5"),
             "{e}"
+        );
+        let mut lc = LoopClosureConfig::default();
+        lc.edges.chain_rotation_fit_spread = 0.5;
+        let e = lc.check("loop_closure").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "[loop_closure.edges] chain_rotation_fit_spread = 0.5: must be a finite number >= 1 (1 = off)"
         );
     }
 

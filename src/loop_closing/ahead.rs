@@ -144,11 +144,19 @@ mod tests {
         let (scans, estimate) = three_laps();
         let config = LoopClosureConfig::default();
         let preverified = verified_ahead(&scans, &estimate, &config, true);
-        let with = close_loops_2d(&scans, &estimate, &estimate, &config, preverified.clone());
+        let with = close_loops_2d(
+            &scans,
+            &estimate,
+            &estimate,
+            &[],
+            &config,
+            preverified.clone(),
+        );
         let without = close_loops_2d(
             &scans,
             &estimate,
             &estimate,
+            &[],
             &config,
             Preverified::default(),
         );

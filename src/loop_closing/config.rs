@@ -167,6 +167,12 @@ pub struct EdgeConfig {
     /// step along a corridor is the seed's, and the wheels' edges (`wheel_odometry_edges`)
     /// and the closures should set it instead.
     pub chain_information_from_normals: bool,
+    /// 2D: scale each chain edge's rotation deviation (`odometry_sigma_rad`) by how well the
+    /// front-end's registrations over that edge fit: the worst inlier RMS residual of its
+    /// scans over the run's median, clamped to [1 / this, this] (1 = off; a scan that fell
+    /// back to the prediction counts as the worst). A scan that fits its map badly (a fast
+    /// turn, clutter, a thin map) is the one whose heading is least sure.
+    pub chain_rotation_fit_spread: f64,
 }
 
 impl Default for LoopClosureConfig {
@@ -312,6 +318,7 @@ impl Default for EdgeConfig {
             wheel_offsets_between_keyframes: false,
             closure_information_from_normals: true,
             chain_information_from_normals: false,
+            chain_rotation_fit_spread: 1.0,
         }
     }
 }

@@ -27,12 +27,15 @@ pub struct LoopClosing {
 /// Builds the keyframe pose graph from the ICP track, adds ICP-verified fixed-interval and
 /// proximity closures, optimises, and carries the result to every scan. `odometry_poses`: the
 /// wheel odometry per scan as the front-end predicted with it (through its online
-/// calibration), for the wheel-odometry edges. `preverified`: first-round verifications
+/// calibration), for the wheel-odometry edges. `fit_rmse_m`: per scan, the front-end's inlier
+/// RMS residual (NaN where it kept the prediction), for `chain_rotation_fit_spread`; empty
+/// leaves the chain as configured. `preverified`: first-round verifications
 /// already made on the same keyframes (by [`super::VerifyAhead`]), or none.
 pub fn close_loops_2d(
     scans_robot: &[Vec<Point<2>>],
     icp_poses: &[Rigid2],
     odometry_poses: &[Rigid2],
+    fit_rmse_m: &[f64],
     config: &LoopClosureConfig,
     preverified: Preverified<2>,
 ) -> Result<LoopClosing> {
@@ -43,6 +46,9 @@ pub fn close_loops_2d(
     let edges = &config.edges;
     if edges.chain_information_from_normals {
         shape_chain_by_normals(&mut graph, scans_robot, &keyframe_scans, edges);
+    }
+    if edges.chain_rotation_fit_spread > 1.0 {
+        scale_chain_rotation_by_fit(&mut graph, fit_rmse_m, &keyframe_scans, edges);
     }
     if edges.wheel_odometry_edges {
         add_wheel_edges(&mut graph, odometry_poses, &keyframe_scans, edges);
@@ -87,6 +93,43 @@ fn shape_chain_by_normals(
             edges.odometry_sigma_m,
             edges.odometry_sigma_rad,
         );
+    }
+}
+
+/// Scales each chain edge's rotation deviation by its registrations' fit
+/// (`chain_rotation_fit_spread`): `odometry_sigma_rad` × the worst inlier RMS residual of the
+/// scans after keyframe k − 1 up to keyframe k over the run's median residual, clamped to
+/// [1 / spread, spread]. `fit_rmse_m`: per scan, NaN where the scan kept its prediction (the
+/// worst fit). Nothing changes when no scan was registered (no median to compare with).
+fn scale_chain_rotation_by_fit(
+    graph: &mut PoseGraph<Se2>,
+    fit_rmse_m: &[f64],
+    keyframe_scans: &[usize],
+    edges: &EdgeConfig,
+) {
+    let mut registered: Vec<f64> = fit_rmse_m
+        .iter()
+        .copied()
+        .filter(|r| r.is_finite())
+        .collect();
+    if registered.is_empty() {
+        return;
+    }
+    registered.sort_by(f64::total_cmp);
+    // Guards an exact fit (simulated scans of a perfect map) against a zero divisor.
+    let median_rmse_m = registered[registered.len() / 2].max(1e-9);
+    let spread = edges.chain_rotation_fit_spread;
+    for k in 1..keyframe_scans.len() {
+        let scans_of_edge = keyframe_scans[k - 1] + 1..=keyframe_scans[k];
+        let worst_rmse_m = fit_rmse_m[scans_of_edge]
+            .iter()
+            .map(|&r| if r.is_finite() { r } else { f64::INFINITY })
+            .fold(0.0, f64::max);
+        let ratio = (worst_rmse_m / median_rmse_m).clamp(1.0 / spread, spread);
+        let sigma_rad = edges.odometry_sigma_rad * ratio;
+        // Edge k − 1 holds keyframes k − 1 → k (the chain is built first, in order); its
+        // information is diagonal in (x, y, θ) unless shaped by normals, which leaves θ alone.
+        graph.edges[k - 1].information[(2, 2)] = 1.0 / (sigma_rad * sigma_rad);
     }
 }
 
@@ -163,5 +206,48 @@ mod tests {
             room.translation.x < corridor.translation.x - 0.2,
             "{room:?}"
         );
+    }
+
+    /// The chain's rotation information per edge after scaling by fit, for keyframes at
+    /// scans 0, 2, 4, 6 and per-scan residuals `fit_rmse_m`.
+    fn chain_rotation_sigmas(fit_rmse_m: &[f64], spread: f64) -> Vec<f64> {
+        let edges = EdgeConfig {
+            chain_rotation_fit_spread: spread,
+            ..EdgeConfig::default()
+        };
+        let icp: Vec<Rigid2> = (0..7)
+            .map(|i| Rigid2::from_xy_yaw(0.2 * i as f64, 0.0, 0.0))
+            .collect();
+        let keyframes = [0, 2, 4, 6];
+        let keyframe_poses: Vec<Rigid2> = keyframes.iter().map(|&i| icp[i]).collect();
+        let mut graph = odometry_chain::<Se2, 2>(&keyframe_poses, &edges);
+        scale_chain_rotation_by_fit(&mut graph, fit_rmse_m, &keyframes, &edges);
+        graph
+            .edges
+            .iter()
+            .map(|e| 1.0 / e.information[(2, 2)].sqrt())
+            .collect()
+    }
+
+    #[test]
+    fn a_chain_edge_whose_scans_fit_worse_is_less_sure_of_its_heading() {
+        let sigma = EdgeConfig::default().odometry_sigma_rad;
+        // Median 2 cm; edge 1's worst scan fits at 3 cm (1.5×), edge 2's scan 6 kept its
+        // prediction (NaN: the clamp's worst), edge 0's scans fit at half the median.
+        let fit = [f64::NAN, 0.01, 0.01, 0.02, 0.03, 0.02, f64::NAN];
+        let sigmas = chain_rotation_sigmas(&fit, 2.0);
+        let expected = [0.5 * sigma, 1.5 * sigma, 2.0 * sigma];
+        for (got, want) in sigmas.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-12, "{sigmas:?} vs {expected:?}");
+        }
+        // Equal fits everywhere leave the configured deviation.
+        let uniform = chain_rotation_sigmas(&[0.02; 7], 2.0);
+        assert!(
+            uniform.iter().all(|s| (s - sigma).abs() < 1e-12),
+            "{uniform:?}"
+        );
+        // No registration at all (no median): nothing changes.
+        let none = chain_rotation_sigmas(&[f64::NAN; 7], 2.0);
+        assert!(none.iter().all(|s| (s - sigma).abs() < 1e-12), "{none:?}");
     }
 }

@@ -132,6 +132,7 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
                     &scans_robot,
                     &matched.poses,
                     &matched.odometry_calibrated,
+                    &matched.fit_rmse_m,
                     loop_config,
                     preverified,
                 )?),
@@ -151,6 +152,7 @@ pub fn slam(data: &Dataset2d, config: &Config, timer: &mut StageTimer) -> Result
         correlative_searches,
         correlative_seeds,
         odometry_calibrated: _,
+        fit_rmse_m: _,
     } = matched;
     timer.stop();
 
@@ -227,6 +229,8 @@ pub struct MatchedScans {
     /// `T_world_robot` per scan by the wheel odometry alone, each increment corrected by the
     /// calibration as it stood when the front-end predicted with it.
     pub odometry_calibrated: Vec<Rigid2>,
+    /// Per scan: the registration's inlier RMS residual (m), NaN where none was accepted.
+    pub fit_rmse_m: Vec<f64>,
 }
 
 /// Refuses scans that cannot be placed in time: several scans, all with one time stamp.
@@ -275,6 +279,7 @@ pub fn match_scans(
     // interval the calibration learns from next.
     let mut last_measured: Option<usize> = None;
     let mut odometry_calibrated: Vec<Rigid2> = Vec::with_capacity(scans_robot.len());
+    let mut fit_rmse_m: Vec<f64> = Vec::with_capacity(scans_robot.len());
     for (i, scan) in scans_robot.iter().enumerate() {
         let (predicted, calibrated) = match i {
             0 => (odometry[0], odometry[0]),
@@ -293,6 +298,10 @@ pub fn match_scans(
         let registered = matcher.register(scan, &predicted);
         matcher.update_threshold(&predicted, &registered.pose);
         fallbacks += registered.fallback as usize;
+        fit_rmse_m.push(match (&registered.icp, registered.fallback) {
+            (Some(r), false) => r.inlier_rmse_m,
+            _ => f64::NAN,
+        });
         correlative_searches += registered.searched as usize;
         correlative_seeds += registered.seeded_by_search as usize;
         if registered.fallback {
@@ -318,6 +327,7 @@ pub fn match_scans(
         correlative_searches,
         correlative_seeds,
         odometry_calibrated,
+        fit_rmse_m,
     })
 }
 
