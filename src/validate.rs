@@ -76,6 +76,12 @@ impl Section<'_> {
         self.require(v.is_finite() && v >= 0.0, key, v, "a finite number >= 0")
     }
 
+    /// A finite factor >= 1 (`note` follows the range, e.g. "(1 = off)").
+    pub fn factor_at_least_one(&self, key: &str, v: f64, note: &str) -> Checked {
+        let allowed = format!("a finite number >= 1{note}");
+        self.require(v.is_finite() && v >= 1.0, key, v, allowed)
+    }
+
     pub fn negative(&self, key: &str, v: f64) -> Checked {
         self.require(v.is_finite() && v < 0.0, key, v, "a finite number < 0")
     }
@@ -296,12 +302,10 @@ impl Validate for CorrelativeParams {
 impl Validate for PredictionConfig {
     fn check(&self, section: &str) -> Checked {
         let s = Section(section);
-        let window = self.calibration_window_scans;
-        s.require(
-            window.is_finite() && window >= 1.0,
+        s.factor_at_least_one(
             "calibration_window_scans",
-            window,
-            "a finite number >= 1",
+            self.calibration_window_scans,
+            "",
         )?;
         s.non_negative(
             "calibration_max_yaw_error_rad",
@@ -403,20 +407,12 @@ impl Validate for LoopClosureConfig {
         ] {
             e.positive(key, v)?;
         }
-        let widening = edges.closure_kernel_widening;
-        e.require(
-            widening.is_finite() && widening >= 1.0,
-            "closure_kernel_widening",
-            widening,
-            "a finite number >= 1 (1 = off)",
-        )?;
-        let spread = edges.chain_rotation_fit_spread;
-        e.require(
-            spread.is_finite() && spread >= 1.0,
-            "chain_rotation_fit_spread",
-            spread,
-            "a finite number >= 1 (1 = off)",
-        )?;
+        for (key, v) in [
+            ("closure_kernel_widening", edges.closure_kernel_widening),
+            ("chain_rotation_fit_spread", edges.chain_rotation_fit_spread),
+        ] {
+            e.factor_at_least_one(key, v, " (1 = off)")?;
+        }
         let o = s.sub("optimizer");
         let o = Section(&o);
         let opt = &self.optimizer;
