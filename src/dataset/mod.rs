@@ -13,6 +13,7 @@ pub mod mat;
 pub mod npz;
 pub mod rosbag;
 
+use crate::base::stats::percentile;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Rigid2};
 use serde::{Deserialize, Serialize};
@@ -611,10 +612,7 @@ fn carmen_laser_offset(
             v.push(x);
         }
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(0.0)
-    };
+    let median = |v: &mut Vec<f64>| percentile(v, 50.0);
     let [mut x, mut y, mut yaw] = parts;
     Ok((
         Rigid2::from_xy_yaw(median(&mut x), median(&mut y), median(&mut yaw)),

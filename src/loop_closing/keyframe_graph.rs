@@ -8,6 +8,7 @@ use super::{
     ClosureAttempt, LoopClosureConfig, LoopClosureReport, Preverified, close_loops, odometry_chain,
     shaped_information,
 };
+use crate::base::stats::percentile;
 use crate::error::Result;
 use crate::geometry::{Point, Rigid2};
 use crate::graph::{Edge, Kernel, PoseGraph, PoseGroup, Se2};
@@ -115,9 +116,8 @@ fn scale_chain_rotation_by_fit(
     if registered.is_empty() {
         return;
     }
-    registered.sort_by(f64::total_cmp);
     // Guards an exact fit (simulated scans of a perfect map) against a zero divisor.
-    let median_rmse_m = registered[registered.len() / 2].max(1e-9);
+    let median_rmse_m = percentile(&mut registered, 50.0).max(1e-9);
     let spread = edges.chain_rotation_fit_spread;
     for k in 1..keyframe_scans.len() {
         let scans_of_edge = keyframe_scans[k - 1] + 1..=keyframe_scans[k];

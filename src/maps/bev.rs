@@ -4,6 +4,7 @@
 //! Image axes: world +x to the right, world +y up (row 0 is the largest y), so the view is the
 //! map seen from above with z towards the viewer.
 
+use crate::base::stats::percentile;
 use crate::error::Result;
 use crate::geometry::Point;
 use crate::maps::bresenham::for_each_cell;
@@ -150,15 +151,6 @@ fn xy_bounds<'a>(
         [min[0] - margin_m, min[1] - margin_m],
         [max[0] + margin_m, max[1] + margin_m],
     )
-}
-
-/// The `pct` percentile (0–100) by rank, 0 for no values (reorders `values`).
-fn percentile(values: &mut [f64], pct: f64) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    let rank = ((pct / 100.0).clamp(0.0, 1.0) * (values.len() - 1) as f64).round() as usize;
-    *values.select_nth_unstable_by(rank, f64::total_cmp).1
 }
 
 /// Draws the trajectory as a 3-pixel-wide line, with start and end markers.
