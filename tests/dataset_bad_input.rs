@@ -424,23 +424,26 @@ fn carmen_truncated_and_corrupt_compression() {
     let text: String = (0..400)
         .map(|k| flaser(180, "3.25", 10.0 + 0.1 * k as f64))
         .collect();
-    // bzip2
-    let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::best());
-    enc.write_all(text.as_bytes()).unwrap();
-    let bz = enc.finish().unwrap();
-    let p = dir.path().join("log.clf.bz2");
-    std::fs::write(&p, &bz).unwrap();
-    assert_eq!(dataset::load_carmen(&p).unwrap().scans.len(), 400);
-    std::fs::write(&p, &bz[..bz.len() / 2]).unwrap();
-    let e = err_text(dataset::load_carmen(&p));
-    assert!(
-        e.starts_with(&p.display().to_string()) && e.contains("corrupt or truncated bzip2"),
-        "{e}"
-    );
-    let mut bad = bz.clone();
-    bad[bz.len() / 2] ^= 0xff;
-    std::fs::write(&p, &bad).unwrap();
-    assert!(err_text(dataset::load_carmen(&p)).contains("corrupt or truncated bzip2"));
+    // bzip2: one 900 kB block (decoded on this thread), and 100 kB blocks (four of them,
+    // decoded on every core; a damaged one is left to the sequential decoder, which names it).
+    for level in [bzip2::Compression::best(), bzip2::Compression::fast()] {
+        let mut enc = bzip2::write::BzEncoder::new(Vec::new(), level);
+        enc.write_all(text.as_bytes()).unwrap();
+        let bz = enc.finish().unwrap();
+        let p = dir.path().join("log.clf.bz2");
+        std::fs::write(&p, &bz).unwrap();
+        assert_eq!(dataset::load_carmen(&p).unwrap().scans.len(), 400);
+        std::fs::write(&p, &bz[..bz.len() / 2]).unwrap();
+        let e = err_text(dataset::load_carmen(&p));
+        assert!(
+            e.starts_with(&p.display().to_string()) && e.contains("corrupt or truncated bzip2"),
+            "{e}"
+        );
+        let mut bad = bz.clone();
+        bad[bz.len() / 2] ^= 0xff;
+        std::fs::write(&p, &bad).unwrap();
+        assert!(err_text(dataset::load_carmen(&p)).contains("corrupt or truncated bzip2"));
+    }
     // gzip, detected by magic bytes even under a .clf name.
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     enc.write_all(text.as_bytes()).unwrap();

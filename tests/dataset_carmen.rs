@@ -7,6 +7,7 @@ use gridslam::dataset::carmen;
 use gridslam::dataset::{self, DatasetFormat, OdometrySource};
 use gridslam::odometry::{self, OdometryConfig};
 use std::f64::consts::{FRAC_PI_2, PI};
+use std::io::Read;
 
 #[test]
 fn aces_counts_geometry_and_relations() {
@@ -246,5 +247,35 @@ fn bench_parse_times() {
             ds.scans.len()
         );
         std::fs::remove_file(&plain).ok();
+    }
+}
+
+/// The real Radish logs decoded block by block on two and three threads are byte for byte what
+/// the sequential decoder gives (Intel: 18 blocks).
+#[test]
+fn real_logs_decode_the_same_block_by_block_on_several_threads() {
+    use gridslam::base::bzip2_blocks::{Decoded, decode_parallel};
+    for name in ["intel", "aces", "mit-csail"] {
+        let path = real_data(&format!("carmen/radish_slamevaluation/{name}.clf.bz2"));
+        let raw = std::fs::read(&path).unwrap();
+        let mut sequential = Vec::new();
+        bzip2::read::MultiBzDecoder::new(&raw[..])
+            .read_to_end(&mut sequential)
+            .unwrap();
+        for threads in [2, 3] {
+            let mut blocks = 0;
+            let mut parallel = Vec::new();
+            let outcome = decode_parallel(&raw, u64::MAX, threads, |block| {
+                blocks += 1;
+                parallel.extend_from_slice(block);
+                Ok::<(), ()>(())
+            });
+            assert!(matches!(outcome, Decoded::Done), "{name}: {outcome:?}");
+            assert!(blocks >= 2, "{name}: {blocks} blocks");
+            assert!(
+                parallel == sequential,
+                "{name}, {threads} threads: the text differs"
+            );
+        }
     }
 }

@@ -10,7 +10,8 @@
 //! Speed: one pass over the decompressed text, `split_ascii_whitespace` and the standard
 //! library's (Eisel–Lemire) float parser; no regex.
 
-use crate::base::limits::{self, LimitedReadError};
+use crate::base::bzip2_blocks::{self, Decoded};
+use crate::base::limits;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
@@ -149,38 +150,7 @@ impl CarmenLog {
     }
 }
 
-/// Reads a file fully, decompressing bzip2 (`BZh`) or gzip (`1f 8b`) by magic bytes, to at
-/// most [`limits::max_decompressed_bytes`].
-pub fn read_decompressed(path: &Path) -> Result<Vec<u8>> {
-    let raw = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    decompress(path, raw, limits::max_decompressed_bytes()?)
-}
-
-fn decompress(path: &Path, raw: Vec<u8>, limit: u64) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    let (format, result) = if raw.starts_with(b"BZh") {
-        out.reserve((raw.len() * 8).min(limit as usize));
-        let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
-        ("bzip2", limits::read_limited(decoder, limit, &mut out))
-    } else if raw.starts_with(&[0x1f, 0x8b]) {
-        out.reserve((raw.len() * 6).min(limit as usize));
-        let decoder = flate2::read::MultiGzDecoder::new(&raw[..]);
-        ("gzip", limits::read_limited(decoder, limit, &mut out))
-    } else {
-        return Ok(raw);
-    };
-    match result {
-        Ok(()) => Ok(out),
-        Err(LimitedReadError::Io(e)) => Err(Error::file(
-            path,
-            format!("corrupt or truncated {format} data: {e}"),
-        )),
-        Err(LimitedReadError::TooLarge) => Err(Error::file(
-            path,
-            limits::too_large(&format!("{format} data"), limit),
-        )),
-    }
-}
+pub use crate::base::decompress::read_decompressed;
 
 /// Reads and parses a CARMEN log (see the module docs); `repair` enables
 /// [`repair_time_stamps`]. Errors name the file and, for a bad line, its number. Time order is
@@ -206,6 +176,13 @@ pub fn parse_log_bytes_limited(
     repair: bool,
     limit: u64,
 ) -> Result<CarmenLog> {
+    let in_parallel = match raw.starts_with(b"BZh") {
+        true => parse_bzip2_in_parallel(path, raw, repair, limit)?,
+        false => None,
+    };
+    if let Some(log) = in_parallel {
+        return Ok(log);
+    }
     let mut parser = LogParser::new(path);
     if raw.starts_with(b"BZh") {
         let decoder = bzip2::read::MultiBzDecoder::new(raw);
@@ -217,6 +194,34 @@ pub fn parse_log_bytes_limited(
         parser.text(&String::from_utf8_lossy(raw))?;
     }
     Ok(parser.finish(repair))
+}
+
+/// A bzip2 log decoded block by block on every core while this thread parses
+/// ([`bzip2_blocks`]), or `None` when it does not split (one block, one core, or a layout a
+/// well-formed file does not have): then the sequential decoder reads it from the start and
+/// reports any damage. The text parsed is the same either way, cut at line ends.
+fn parse_bzip2_in_parallel(
+    path: &Path,
+    raw: &[u8],
+    repair: bool,
+    limit: u64,
+) -> Result<Option<CarmenLog>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut parser = LogParser::new(path);
+    let mut carry: Vec<u8> = Vec::new();
+    let outcome = bzip2_blocks::decode_parallel(raw, limit, threads, |block| {
+        carry.extend_from_slice(block);
+        parser.complete_lines(&mut carry)
+    });
+    match outcome {
+        Decoded::Done => {
+            parser.text(&String::from_utf8_lossy(&carry))?;
+            Ok(Some(parser.finish(repair)))
+        }
+        Decoded::Unsplit => Ok(None),
+        Decoded::TooLarge => Err(Error::file(path, limits::too_large("bzip2 data", limit))),
+        Decoded::Sink(e) => Err(e),
+    }
 }
 
 /// The next `size` bytes of `decoder` (fewer only at its end).
@@ -273,10 +278,7 @@ fn parse_streaming(
             }
         });
         let mut carry: Vec<u8> = first;
-        if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
-            parser.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;
-            carry.drain(..=last_newline);
-        }
+        parser.complete_lines(&mut carry)?;
         for chunk in rx {
             let chunk = chunk.map_err(corrupt)?;
             total += chunk.len() as u64;
@@ -284,10 +286,7 @@ fn parse_streaming(
                 return Err(too_large());
             }
             carry.extend_from_slice(&chunk);
-            if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
-                parser.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;
-                carry.drain(..=last_newline);
-            }
+            parser.complete_lines(&mut carry)?;
         }
         parser.text(&String::from_utf8_lossy(&carry))
     })
@@ -430,6 +429,16 @@ impl<'a> LogParser<'a> {
             line: 0,
             digits: [Vec::new(), Vec::new(), Vec::new()],
         }
+    }
+
+    /// Parses the complete lines at the front of `carry`, keeping the rest (a line cut between
+    /// two decompressed pieces) for the next piece.
+    fn complete_lines(&mut self, carry: &mut Vec<u8>) -> Result<()> {
+        if let Some(last_newline) = carry.iter().rposition(|&b| b == b'\n') {
+            self.text(&String::from_utf8_lossy(&carry[..=last_newline]))?;
+            carry.drain(..=last_newline);
+        }
+        Ok(())
     }
 
     fn text(&mut self, text: &str) -> Result<()> {
