@@ -159,6 +159,9 @@ impl<const D: usize> VoxelFilter<D> {
 struct MapVoxel<const D: usize> {
     key: VoxelKey<D>,
     created_at: u64,
+    /// `points[0]`, the point pruning measures, kept inline: the pruning pass over every voxel
+    /// then reads no heap memory (it was a cache miss per voxel on the matcher's core).
+    first_point: Point<D>,
     points: Vec<Point<D>>,
 }
 
@@ -274,6 +277,7 @@ impl<const D: usize> VoxelMap<D> {
                 cells.push(MapVoxel {
                     key,
                     created_at: now,
+                    first_point: *p,
                     points: Vec::with_capacity(1),
                 });
                 cells.len() - 1
@@ -310,7 +314,7 @@ impl<const D: usize> VoxelMap<D> {
         };
         let before = self.cells.len();
         self.cells.retain(|c| {
-            c.points[0].metric_distance(center).powi(2) <= max_d2 && c.created_at >= oldest_kept
+            c.first_point.metric_distance(center).powi(2) <= max_d2 && c.created_at >= oldest_kept
         });
         if self.cells.len() != before {
             self.index.clear();
