@@ -38,6 +38,9 @@ for log in "$data"/carmen/radish_slamevaluation/*.clf.bz2 "$data"/carmen/correct
 done
 gzip -9 -c "$c/head1.clf" >"$c/head1.clf.gz"
 bzip2 -9 -c "$c/mid1.clf" >"$c/mid1.clf.bz2"
+# Three 100 kB blocks (`bzip2 -1`, about 35 kB): the reader decodes them on several threads.
+{ bzcat "$data/carmen/radish_slamevaluation/aces.clf.bz2" | head -c 250000 || true; } | sed '$d' |
+    bzip2 -1 -c >"$c/blocks3.clf.bz2"
 gzip -9 -c "$c/mid2.clf" >"$c/mid2.clf.gz"
 
 # --- g2o: the first lines of every benchmark graph (vertices), the first edges, and FIX.
