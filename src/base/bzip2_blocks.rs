@@ -17,7 +17,7 @@
 
 use std::collections::BTreeMap;
 use std::io::Read;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 const BLOCK_MAGIC: u64 = 0x3141_5926_5359;
 const END_MAGIC: u64 = 0x1772_4538_5090;
@@ -62,17 +62,17 @@ pub fn decode_parallel<E>(
     };
     let threads = threads.min(blocks.len());
     let next_block = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Option<Vec<u8>>)>(2 * threads);
     std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
-            let (blocks, next_block, stop) = (&blocks, &next_block, &stop);
+            let (blocks, next_block) = (&blocks, &next_block);
             scope.spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
+                loop {
                     let i = next_block.fetch_add(1, Ordering::Relaxed);
                     let Some(block) = blocks.get(i) else { return };
-                    // A closed receiver: the caller has stopped (an error it reports).
+                    // A closed receiver: the caller has stopped (an error it reports), and
+                    // dropped the receiver, so no further block is decoded.
                     if tx.send((i, decode_block(raw, *block, limit))).is_err() {
                         return;
                     }
@@ -80,9 +80,7 @@ pub fn decode_parallel<E>(
             });
         }
         drop(tx);
-        let outcome = deliver_in_order(rx, blocks.len(), limit, &mut sink);
-        stop.store(true, Ordering::Relaxed);
-        outcome
+        deliver_in_order(rx, blocks.len(), limit, &mut sink)
     })
 }
 
@@ -187,7 +185,9 @@ fn split_blocks(raw: &[u8]) -> Option<Vec<BlockBits>> {
             blocks.push(block);
         } else {
             let crc_end = bit + MAGIC_BITS + CRC_BITS;
-            if crc_end > total_bits || bits_at(raw, bit + MAGIC_BITS, 32) as u32 != stream_crc {
+            if crc_end > total_bits
+                || bits_at(raw, bit + MAGIC_BITS, CRC_BITS as u32) as u32 != stream_crc
+            {
                 return None;
             }
             stream_start = crc_end.div_ceil(8) * 8;

@@ -4,6 +4,7 @@
 use crate::base::bzip2_blocks::{self, Decoded};
 use crate::base::limits::{self, LimitedReadError};
 use crate::error::{Error, Result};
+use std::convert::Infallible;
 use std::path::Path;
 
 /// Reads a file fully, decompressing bzip2 (`BZh`) or gzip (`1f 8b`) by magic bytes, to at
@@ -20,12 +21,13 @@ fn decompress(path: &Path, raw: Vec<u8>, limit: u64) -> Result<Vec<u8>> {
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let in_parallel = bzip2_blocks::decode_parallel(&raw, limit, threads, |block| {
             out.extend_from_slice(block);
-            Ok::<(), ()>(())
+            Ok::<(), Infallible>(())
         });
         match in_parallel {
             Decoded::Done => return Ok(out),
             Decoded::TooLarge => ("bzip2", Err(LimitedReadError::TooLarge)),
-            Decoded::Unsplit | Decoded::Sink(()) => {
+            Decoded::Sink(never) => match never {},
+            Decoded::Unsplit => {
                 out.clear();
                 let decoder = bzip2::read::MultiBzDecoder::new(&raw[..]);
                 ("bzip2", limits::read_limited(decoder, limit, &mut out))

@@ -176,15 +176,11 @@ pub fn parse_log_bytes_limited(
     repair: bool,
     limit: u64,
 ) -> Result<CarmenLog> {
-    let in_parallel = match raw.starts_with(b"BZh") {
-        true => parse_bzip2_in_parallel(path, raw, repair, limit)?,
-        false => None,
-    };
-    if let Some(log) = in_parallel {
-        return Ok(log);
-    }
     let mut parser = LogParser::new(path);
     if raw.starts_with(b"BZh") {
+        if let Some(log) = parse_bzip2_in_parallel(path, raw, repair, limit)? {
+            return Ok(log);
+        }
         let decoder = bzip2::read::MultiBzDecoder::new(raw);
         parse_streaming(&mut parser, decoder, "bzip2", limit)?;
     } else if raw.starts_with(&[0x1f, 0x8b]) {
