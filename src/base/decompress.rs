@@ -18,7 +18,7 @@ fn decompress(path: &Path, raw: Vec<u8>, limit: u64) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     let (format, result) = if raw.starts_with(b"BZh") {
         out.reserve((raw.len() * 8).min(limit as usize));
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = super::cores::available_cores();
         let in_parallel = bzip2_blocks::decode_parallel(&raw, limit, threads, |block| {
             out.extend_from_slice(block);
             Ok::<(), Infallible>(())

@@ -202,7 +202,7 @@ fn parse_bzip2_in_parallel(
     repair: bool,
     limit: u64,
 ) -> Result<Option<CarmenLog>> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = crate::base::cores::available_cores();
     let mut parser = LogParser::new(path);
     let mut carry: Vec<u8> = Vec::new();
     let outcome = bzip2_blocks::decode_parallel(raw, limit, threads, |block| {

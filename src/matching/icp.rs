@@ -466,7 +466,7 @@ fn for_chunks<const D: usize, S: Send, R: Send>(
         state.chunks_mut(chunk_points).collect()
     };
     let threads = match params.threads {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        0 => crate::base::cores::available_cores(),
         n => n,
     }
     .clamp(1, n_chunks);

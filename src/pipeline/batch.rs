@@ -351,7 +351,7 @@ pub fn batch(args: &BatchOptions) -> Result<Vec<BatchRow>> {
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
     let jobs = args
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .unwrap_or_else(crate::base::cores::available_cores)
         .clamp(1, inputs.len());
     let next = AtomicUsize::new(0);
     let rows: Mutex<Vec<Option<BatchRow>>> = Mutex::new(vec![None; inputs.len()]);

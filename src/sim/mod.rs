@@ -365,7 +365,7 @@ fn write_kinect_images(root: &Path, sim: &Simulation) -> Result<()> {
     let rgb_camera = kinect::CameraModel::new(&cal, true, max_depth);
     let faces = sim.world.faces();
     let floor = kinect::FloorRaster::new(&sim.world);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(2));
+    let threads = crate::base::cores::available_cores().min(2);
     let results: Vec<Result<()>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|worker| {
